@@ -1,0 +1,1 @@
+"""Intrinsics, hand-eye, table plane, reprojection to object masks, object pose tracking."""

@@ -1,0 +1,1 @@
+"""Hardware abstraction layer: device interfaces, shared frame/pose types, drivers and safety."""

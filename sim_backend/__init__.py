@@ -1,0 +1,1 @@
+"""pybullet world, shape library, hardware stand-ins and the SimPush dataset generator."""
