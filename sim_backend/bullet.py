@@ -1,23 +1,27 @@
-"""pybullet, imported without its build banner on stdout (which would corrupt `--json` output)."""
+"""pybullet, imported without its build banner (which would corrupt `--json` output and logs)."""
 
 from __future__ import annotations
 
 import os
 import sys
+from types import ModuleType
 
 
-def _import_quietly():  # type: ignore[no-untyped-def]
+def _import_quietly() -> ModuleType:
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved = {fd: os.dup(fd) for fd in (1, 2)}
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(devnull, 1)
+        for fd in saved:
+            os.dup2(devnull, fd)
         import pybullet
 
         return pybullet
     finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+        for fd, copy in saved.items():
+            os.dup2(copy, fd)
+            os.close(copy)
         os.close(devnull)
 
 

@@ -62,7 +62,7 @@ def perimeter_length(vertices: ArrayLike2D) -> float:
 
 
 def perimeter_points(
-    vertices: ArrayLike2D, s: ArrayLike2D | float
+    vertices: ArrayLike2D, s: np.ndarray | Sequence[float] | float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Vectorised :func:`perimeter_point`: ``(points (K, 2), inward unit normals (K, 2))``."""
     v = _as_vertices(vertices)
@@ -269,7 +269,7 @@ def _merge_cycles(p: list[int], q: list[int], a: int, b: int) -> list[int]:
 
 
 def _hertel_mehlhorn(
-    v: np.ndarray, tris: list[tuple[int, int, int]], order: Sequence[tuple[int, int]] | None
+    v: np.ndarray, tris: list[tuple[int, int, int]], order: Sequence[tuple[int, int]]
 ) -> list[list[int]]:
     """Merge triangles across their diagonals while the merged piece stays convex."""
     pieces: dict[int, list[int]] = {k: list(t) for k, t in enumerate(tris)}
@@ -277,10 +277,7 @@ def _hertel_mehlhorn(
     for k, t in pieces.items():
         for i in range(3):
             owner[(t[i], t[(i + 1) % 3])] = k
-    diagonals = sorted({(min(a, b), max(a, b)) for (a, b) in owner if (b, a) in owner})
-    if order is not None:
-        diagonals = list(order)
-    for a, b in diagonals:
+    for a, b in order:
         ka, kb = owner.get((a, b)), owner.get((b, a))
         if ka is None or kb is None or ka == kb:
             continue

@@ -209,11 +209,21 @@ class PushWorld:
             collisionFramePositions=positions,
             physicsClientId=self.client,
         )
+        n_pieces = len(pieces)
+        visual = p.createVisualShapeArray(
+            shapeTypes=types[:n_pieces],
+            fileNames=files[:n_pieces],
+            meshScales=[[1, 1, 1]] * n_pieces,
+            visualFramePositions=positions[:n_pieces],
+            rgbaColors=[[0.85, 0.45, 0.2, 1.0]] * n_pieces,
+            physicsClientId=self.client,
+        )
         com = np.array([props.com_x, props.com_y])
         self._com_local = np.array([com[0], com[1], lift + s.thickness / 2.0])
         self.body = p.createMultiBody(
             baseMass=props.mass,
             baseCollisionShapeIndex=shape,
+            baseVisualShapeIndex=visual,
             baseInertialFramePosition=self._com_local.tolist(),
             baseInertialFrameOrientation=[0.0, 0.0, 0.0, 1.0],
             useMaximalCoordinates=s.maximal_coordinates,
@@ -368,9 +378,12 @@ def _write_prism_obj(path: Path, polygon: np.ndarray, z0: float, z1: float) -> N
     """Write a convex prism (polygon extruded from z0 to z1) as a Wavefront OBJ file."""
     lines = [f"v {x:.7f} {y:.7f} {z:.7f}" for z in (z0, z1) for x, y in polygon]
     n = len(polygon)
-    lines.append("f " + " ".join(str(i + 1) for i in reversed(range(n))))
-    lines.append("f " + " ".join(str(n + i + 1) for i in range(n)))
+    # Triangles only: pybullet's renderer reads just the first three vertices of a face.
+    for i in range(1, n - 1):
+        lines.append(f"f 1 {i + 2} {i + 1}")
+        lines.append(f"f {n + 1} {n + i + 1} {n + i + 2}")
     for i in range(n):
         j = (i + 1) % n
-        lines.append(f"f {i + 1} {j + 1} {n + j + 1} {n + i + 1}")
+        lines.append(f"f {i + 1} {j + 1} {n + j + 1}")
+        lines.append(f"f {i + 1} {n + j + 1} {n + i + 1}")
     path.write_text("\n".join(lines) + "\n")

@@ -1,0 +1,176 @@
+"""The pybullet push world: each measured pybullet trap has a guard here."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim_backend.bullet import p
+from sim_backend.geometry import convex_split, rasterize_polygon, transform_points
+from sim_backend.physics import (
+    MAX_COMPOUND_SHAPES,
+    REFERENCE_SETTINGS,
+    PushWorld,
+    prism_inertia,
+)
+from sim_backend.properties import ObjectProperties
+from sim_backend.shapes import get_shape
+
+BOX = np.array([[-0.05, -0.04], [0.05, -0.04], [0.05, 0.04], [-0.05, 0.04]])
+FACE = np.array([-0.05, 0.0]), np.array([1.0, 0.0])
+
+
+def props(**kw: float) -> ObjectProperties:
+    base = dict(mass=0.2, com_x=0.0, com_y=0.0, inertia_ratio=1.0, contact_friction=1.0,
+                surface_friction=0.5)
+    base.update(kw)
+    return ObjectProperties(**base)
+
+
+@pytest.fixture
+def world():
+    w = PushWorld(REFERENCE_SETTINGS)
+    yield w
+    w.close()
+
+
+def push_box(world: PushWorld, offset: float, angle_deg: float, yaw: float = 0.0,
+             **kw: float) -> np.ndarray:
+    world.load_object(BOX, props(**kw))
+    world.set_pose(np.array([0.0, 0.0, yaw]))
+    world.settle()
+    return world.push(np.array([-0.05, offset]), FACE[1], math.radians(angle_deg), 0.03).delta
+
+
+def test_centred_push_translates_straight_by_the_push_length(world):
+    d = push_box(world, 0.0, 0.0)
+    assert d[0] == pytest.approx(0.03, abs=0.002)
+    assert abs(d[1]) < 5e-4 and abs(math.degrees(d[2])) < 0.5
+
+
+@pytest.mark.parametrize("mu_s", [0.2, 0.8])
+def test_floor_friction_is_the_asked_coefficient(world, mu_s):
+    """Friction multiplies: the object carries 1.0 so a sliding object decelerates at mu_s*g."""
+    world.load_object(BOX, props(surface_friction=mu_s))
+    world.set_pose(np.zeros(3))
+    world.settle(0.1)
+    p.resetBaseVelocity(world.body, [0.3, 0, 0], [0, 0, 0], physicsClientId=world.client)
+    p.stepSimulation(physicsClientId=world.client)
+    v1 = p.getBaseVelocity(world.body, physicsClientId=world.client)[0][0]
+    p.stepSimulation(physicsClientId=world.client)
+    v2 = p.getBaseVelocity(world.body, physicsClientId=world.client)[0][0]
+    decel = (v1 - v2) / world.settings.time_step
+    assert decel == pytest.approx(mu_s * 9.81, rel=0.15)
+
+
+@pytest.mark.xfail(strict=True, reason="known defect: the pusher contact slides even at mu_c=1 "
+                   "(see docs/simulator.md); the limit-surface model gives dy = 5.2 mm here")
+def test_sticking_pusher_drags_the_object_tangentially(world):
+    """A 45° centred push with mu_c = 1 sticks: the object is dragged sideways (model: 5.2 mm)."""
+    sticky = push_box(world, 0.0, 45.0, contact_friction=1.0)
+    slippery = push_box(world, 0.0, 45.0, contact_friction=0.1)
+    assert sticky[1] > 0.003
+    assert slippery[1] < 0.5 * sticky[1]
+
+
+def test_outcome_does_not_depend_on_world_yaw(world):
+    d = np.array([push_box(world, 0.02, 15.0, yaw=math.radians(y)) for y in range(0, 91, 15)])
+    spread = np.ptp(d, axis=0)
+    assert spread[0] <= 1.5e-3 and spread[1] <= 1.5e-3
+    assert math.degrees(spread[2]) <= 1.5
+
+
+def test_mirrored_pushes_give_mirrored_outcomes(world):
+    a = push_box(world, 0.02, 20.0)
+    b = push_box(world, -0.02, -20.0)
+    assert a[0] == pytest.approx(b[0], abs=5e-4)
+    assert a[1] == pytest.approx(-b[1], abs=5e-4)
+    assert math.degrees(a[2]) == pytest.approx(-math.degrees(b[2]), abs=0.5)
+
+
+def test_same_push_is_bitwise_repeatable():
+    outs = []
+    for _ in range(2):
+        with PushWorld(REFERENCE_SETTINGS) as w:
+            outs.append(push_box(w, 0.01, 10.0))
+    assert np.array_equal(outs[0], outs[1])
+
+
+def test_pose_is_the_object_frame_not_the_com_frame(world):
+    world.load_object(BOX, props(com_x=0.03, com_y=-0.02))
+    world.set_pose(np.array([0.1, 0.2, 0.5]))
+    world.settle()
+    assert world.pose() == pytest.approx([0.1, 0.2, 0.5], abs=1e-3)
+    com_world = world.com()[:2]
+    expected = np.array([0.1, 0.2]) + np.array(
+        [[math.cos(0.5), -math.sin(0.5)], [math.sin(0.5), math.cos(0.5)]]) @ [0.03, -0.02]
+    assert com_world == pytest.approx(expected, abs=1e-3)
+
+
+def test_offset_com_changes_the_rotation(world):
+    centred = push_box(world, 0.0, 0.0)
+    offset = push_box(world, 0.0, 0.0, com_y=0.02)
+    assert math.degrees(offset[2]) > 3.0 > abs(math.degrees(centred[2]))
+
+
+def test_inertia_is_set_as_asked(world):
+    world.load_object(BOX, props(inertia_ratio=4.0))
+    info = p.getDynamicsInfo(world.body, -1, physicsClientId=world.client)
+    expected = prism_inertia(BOX, 0.2, world.settings.thickness, np.zeros(2))
+    assert info[2][2] == pytest.approx(4.0 * expected[2], rel=1e-6)
+    assert info[2][0] == pytest.approx(expected[0], rel=1e-6)
+    assert info[0] == pytest.approx(0.2)
+
+
+def test_concave_object_keeps_every_convex_piece(world):
+    """createCollisionShapeArray drops shapes past 16: pieces + supports stay within it."""
+    shape = get_shape("u_shape_12x10")
+    pieces = convex_split(shape.vertices)
+    assert len(pieces) >= 2
+    world.load_object(shape.vertices, props())
+    data = p.getCollisionShapeData(world.body, -1, physicsClientId=world.client)
+    assert len(data) <= MAX_COMPOUND_SHAPES
+    meshes = [d for d in data if d[2] == p.GEOM_MESH]
+    assert len(meshes) == len(pieces)
+
+
+def test_reloading_another_shape_is_not_served_from_a_cache(world):
+    """OBJ files are cached by name in pybullet: two shapes must give two footprints."""
+    widths = []
+    for name in ("rect_10x8", "rect_20x17"):
+        shape = get_shape(name)
+        world.load_object(shape.vertices, props())
+        world.set_pose(np.zeros(3))
+        lo, hi = p.getAABB(world.body, -1, physicsClientId=world.client)
+        widths.append(hi[0] - lo[0])
+    # (pybullet pads each AABB by a fixed collision margin)
+    assert widths[1] - widths[0] == pytest.approx(0.10, abs=0.002)
+
+
+def _rendered_mask(world: PushWorld, size: int, mpp: float) -> np.ndarray:
+    """Top-down view from 3 m (pybullet has only a perspective frustum: scale it to the top face)."""
+    height, near = 3.0, 2.0
+    top_face = world.settings.thickness + 2 * world.settings.support_radius
+    half = size * mpp / 2 * near / (height - top_face)
+    view = p.computeViewMatrix([0, 0, height], [0, 0, 0], [0, 1, 0])
+    proj = p.computeProjectionMatrix(-half, half, -half, half, near, 4.0)
+    _, _, _, _, seg = p.getCameraImage(size, size, view, proj, renderer=p.ER_TINY_RENDERER,
+                                       physicsClientId=world.client)
+    return (np.asarray(seg).reshape(size, size) == world.body).astype(np.uint8)
+
+
+def test_rasterised_mask_matches_pybullet_renderer(world):
+    shape = get_shape("l_shape_12x9")
+    pose = np.array([0.03, 0.05, 0.6])
+    world.load_object(shape.vertices, props())
+    world.set_pose(pose)
+    size, mpp = 224, 0.0012  # fine pixels: the comparison is about geometry, not aliasing
+    rendered = _rendered_mask(world, size, mpp)
+    ours = rasterize_polygon(transform_points(shape.vertices, pose), mpp, size)
+    iou = np.logical_and(rendered, ours).sum() / np.logical_or(rendered, ours).sum()
+    assert iou > 0.95
+    rows = np.nonzero(ours.any(axis=1))[0]
+    # The object sits at +y, so it occupies the upper half of the image (row 0 is the +y edge).
+    assert rows.mean() < size / 2
