@@ -10,37 +10,62 @@ import pytest
 
 
 def cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pushbot.cli", *args], capture_output=True,
-                          text=True)
+    return subprocess.run(
+        [sys.executable, "-m", "pushbot.cli", *args], capture_output=True, text=True
+    )
 
 
-@pytest.mark.parametrize("cmd", [["sim", "push"], ["dataset", "generate"], ["dataset", "info"],
-                                 ["bench", "sim"]])
+@pytest.mark.parametrize(
+    "cmd", [["sim", "push"], ["dataset", "generate"], ["dataset", "info"], ["bench", "sim"]]
+)
 def test_every_command_has_help_with_an_example(cmd):
     r = cli(*cmd, "--help")
     assert r.returncode == 0 and "example:" in r.stdout and "pushbot " + cmd[0] in r.stdout
 
 
 def test_sim_push_json_has_poses_and_delta():
-    r = cli("sim", "push", "--shape", "rect_10x8", "--contact", "0.138889", "--direction", "0",
-            "--json")
+    r = cli(
+        "sim", "push", "--shape", "rect_10x8", "--contact", "0.138889", "--direction", "0", "--json"
+    )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     for key in ("pose_before", "pose_after", "delta"):
         assert set(out[key]) >= {"x", "y", "theta"}
-    # contact 0.05 m / 0.36 m is the middle of the bottom edge (-y face): a centred normal push goes +y
+    # 0.05 m of 0.36 m is the middle of the -y edge: a centred normal push goes +y
     assert out["delta"]["y"] == pytest.approx(0.03, abs=0.003)
     assert abs(out["delta"]["theta"]) < 0.01
 
 
 def test_sim_push_with_polygon_file_and_yaw(tmp_path):
     poly = tmp_path / "box.json"
-    poly.write_text(json.dumps({"name": "box", "vertices": [[-0.05, -0.04], [0.05, -0.04],
-                                                            [0.05, 0.04], [-0.05, 0.04]]}))
-    a = json.loads(cli("sim", "push", "--polygon", str(poly), "--contact", "0.6",
-                       "--direction", "10", "--json").stdout)
-    b = json.loads(cli("sim", "push", "--polygon", str(poly), "--contact", "0.6",
-                       "--direction", "10", "--yaw", "40", "--json").stdout)
+    poly.write_text(
+        json.dumps(
+            {
+                "name": "box",
+                "vertices": [[-0.05, -0.04], [0.05, -0.04], [0.05, 0.04], [-0.05, 0.04]],
+            }
+        )
+    )
+    a = json.loads(
+        cli(
+            "sim", "push", "--polygon", str(poly), "--contact", "0.6", "--direction", "10", "--json"
+        ).stdout
+    )
+    b = json.loads(
+        cli(
+            "sim",
+            "push",
+            "--polygon",
+            str(poly),
+            "--contact",
+            "0.6",
+            "--direction",
+            "10",
+            "--yaw",
+            "40",
+            "--json",
+        ).stdout
+    )
     assert a["pose_before"]["theta"] == pytest.approx(0.0, abs=0.01)
     assert b["pose_before"]["theta"] == pytest.approx(0.698, abs=0.01)
     # the object-frame outcome is about the same at both yaws (docs/simulator.md has the spread)
@@ -53,10 +78,14 @@ def test_sim_push_with_polygon_file_and_yaw(tmp_path):
         (["--shape", "nope", "--contact", "0.1", "--direction", "0"], "unknown shape"),
         (["--shape", "rect_10x8", "--contact", "1.2", "--direction", "0"], "--contact"),
         (["--shape", "rect_10x8", "--contact", "0.1", "--direction", "95"], "--direction"),
-        (["--shape", "rect_10x8", "--contact", "0.1", "--direction", "0", "--com", "0.2", "0"],
-         "convex hull"),
-        (["--shape", "rect_10x8", "--contact", "0.1", "--direction", "0", "--mass", "-1"],
-         "--mass"),
+        (
+            ["--shape", "rect_10x8", "--contact", "0.1", "--direction", "0", "--com", "0.2", "0"],
+            "convex hull",
+        ),
+        (
+            ["--shape", "rect_10x8", "--contact", "0.1", "--direction", "0", "--mass", "-1"],
+            "--mass",
+        ),
     ],
 )
 def test_bad_push_input_is_one_line_and_exit_2(args, needle):

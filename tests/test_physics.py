@@ -23,8 +23,14 @@ FACE = np.array([-0.05, 0.0]), np.array([1.0, 0.0])
 
 
 def props(**kw: float) -> ObjectProperties:
-    base = dict(mass=0.2, com_x=0.0, com_y=0.0, inertia_ratio=1.0, contact_friction=1.0,
-                surface_friction=0.5)
+    base = dict(
+        mass=0.2,
+        com_x=0.0,
+        com_y=0.0,
+        inertia_ratio=1.0,
+        contact_friction=1.0,
+        surface_friction=0.5,
+    )
     base.update(kw)
     return ObjectProperties(**base)
 
@@ -36,8 +42,9 @@ def world():
     w.close()
 
 
-def push_box(world: PushWorld, offset: float, angle_deg: float, yaw: float = 0.0,
-             **kw: float) -> np.ndarray:
+def push_box(
+    world: PushWorld, offset: float, angle_deg: float, yaw: float = 0.0, **kw: float
+) -> np.ndarray:
     world.load_object(BOX, props(**kw))
     world.set_pose(np.array([0.0, 0.0, yaw]))
     world.settle()
@@ -65,8 +72,11 @@ def test_floor_friction_is_the_asked_coefficient(world, mu_s):
     assert decel == pytest.approx(mu_s * 9.81, rel=0.15)
 
 
-@pytest.mark.xfail(strict=True, reason="known defect: the pusher contact slides even at mu_c=1 "
-                   "(see docs/simulator.md); the limit-surface model gives dy = 5.2 mm here")
+@pytest.mark.xfail(
+    strict=True,
+    reason="known defect: the pusher contact slides even at mu_c=1 "
+    "(see docs/simulator.md); the limit-surface model gives dy = 5.2 mm here",
+)
 def test_sticking_pusher_drags_the_object_tangentially(world):
     """A 45° centred push with mu_c = 1 sticks: the object is dragged sideways (model: 5.2 mm)."""
     sticky = push_box(world, 0.0, 45.0, contact_friction=1.0)
@@ -105,7 +115,8 @@ def test_pose_is_the_object_frame_not_the_com_frame(world):
     assert world.pose() == pytest.approx([0.1, 0.2, 0.5], abs=1e-3)
     com_world = world.com()[:2]
     expected = np.array([0.1, 0.2]) + np.array(
-        [[math.cos(0.5), -math.sin(0.5)], [math.sin(0.5), math.cos(0.5)]]) @ [0.03, -0.02]
+        [[math.cos(0.5), -math.sin(0.5)], [math.sin(0.5), math.cos(0.5)]]
+    ) @ [0.03, -0.02]
     assert com_world == pytest.approx(expected, abs=1e-3)
 
 
@@ -150,14 +161,15 @@ def test_reloading_another_shape_is_not_served_from_a_cache(world):
 
 
 def _rendered_mask(world: PushWorld, size: int, mpp: float) -> np.ndarray:
-    """Top-down view from 3 m (pybullet has only a perspective frustum: scale it to the top face)."""
+    """Top-down view from 3 m; pybullet has only a perspective frustum, scaled to the top face."""
     height, near = 3.0, 2.0
     top_face = world.settings.thickness + 2 * world.settings.support_radius
     half = size * mpp / 2 * near / (height - top_face)
     view = p.computeViewMatrix([0, 0, height], [0, 0, 0], [0, 1, 0])
     proj = p.computeProjectionMatrix(-half, half, -half, half, near, 4.0)
-    _, _, _, _, seg = p.getCameraImage(size, size, view, proj, renderer=p.ER_TINY_RENDERER,
-                                       physicsClientId=world.client)
+    _, _, _, _, seg = p.getCameraImage(
+        size, size, view, proj, renderer=p.ER_TINY_RENDERER, physicsClientId=world.client
+    )
     return (np.asarray(seg).reshape(size, size) == world.body).astype(np.uint8)
 
 

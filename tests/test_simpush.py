@@ -29,21 +29,23 @@ SHAPE = "rect_8x5"
 
 
 def cli(*args: str, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pushbot.cli", *args], capture_output=True,
-                          text=True, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "pushbot.cli", *args], capture_output=True, text=True, **kw
+    )
 
 
 @pytest.fixture(scope="module")
 def sample(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("ds") / "sample"
-    generate(GenerationPlan(out, [get_shape(SHAPE)], configs=2, seed=3), workers=2,
-             progress=False)
+    generate(GenerationPlan(out, [get_shape(SHAPE)], configs=2, seed=3), workers=2, progress=False)
     return out
 
 
 def read_all(directory: Path) -> dict[str, object]:
-    return {str(f.relative_to(directory)): pq.read_table(f)
-            for f in sorted(directory.glob("shards/*/*.parquet"))}
+    return {
+        str(f.relative_to(directory)): pq.read_table(f)
+        for f in sorted(directory.glob("shards/*/*.parquet"))
+    }
 
 
 def test_configurations_follow_table_1():
@@ -67,8 +69,10 @@ def test_shards_hold_algorithm_1(sample):
     assert angles.min() == pytest.approx(-75) and angles.max() == pytest.approx(75)
     assert len(np.unique(np.round(angles, 6))) == 10
     # 3 cm pushes: the pusher travels at least the push length
-    travel = np.hypot(t.column("pusher_end_x").to_numpy() - t.column("pusher_start_x").to_numpy(),
-                      t.column("pusher_end_y").to_numpy() - t.column("pusher_start_y").to_numpy())
+    travel = np.hypot(
+        t.column("pusher_end_x").to_numpy() - t.column("pusher_start_x").to_numpy(),
+        t.column("pusher_end_y").to_numpy() - t.column("pusher_start_y").to_numpy(),
+    )
     assert np.all(travel >= 0.03)
     moved = np.hypot(t.column("dx").to_numpy(), t.column("dy").to_numpy())
     assert np.median(moved) > 0.005
@@ -78,8 +82,7 @@ def test_shards_hold_algorithm_1(sample):
 
 def test_data_do_not_depend_on_workers(sample, tmp_path):
     out = tmp_path / "serial"
-    generate(GenerationPlan(out, [get_shape(SHAPE)], configs=2, seed=3), workers=1,
-             progress=False)
+    generate(GenerationPlan(out, [get_shape(SHAPE)], configs=2, seed=3), workers=1, progress=False)
     a, b = read_all(sample), read_all(out)
     assert a.keys() == b.keys()
     assert all(a[k].equals(b[k]) for k in a)
@@ -87,21 +90,47 @@ def test_data_do_not_depend_on_workers(sample, tmp_path):
 
 def test_rerun_adds_nothing_and_a_different_seed_is_refused(sample):
     before = {f: f.stat().st_mtime_ns for f in sample.glob("shards/*/*.parquet")}
-    manifest = generate(GenerationPlan(sample, [get_shape(SHAPE)], configs=2, seed=3),
-                        progress=False)
+    manifest = generate(
+        GenerationPlan(sample, [get_shape(SHAPE)], configs=2, seed=3), progress=False
+    )
     assert len(manifest["shards"]) == 2
     assert before == {f: f.stat().st_mtime_ns for f in sample.glob("shards/*/*.parquet")}
-    r = cli("dataset", "generate", "--out", str(sample), "--shapes", SHAPE, "--configs", "2",
-            "--seed", "4", "--no-progress")
+    r = cli(
+        "dataset",
+        "generate",
+        "--out",
+        str(sample),
+        "--shapes",
+        SHAPE,
+        "--configs",
+        "2",
+        "--seed",
+        "4",
+        "--no-progress",
+    )
     assert r.returncode == 2 and "different seed" in r.stderr and len(r.stderr.splitlines()) == 1
 
 
 def test_killed_run_resumes_without_loss_or_duplicates(sample, tmp_path):
     out = tmp_path / "killed"
-    args = ["dataset", "generate", "--out", str(out), "--shapes", SHAPE, "--configs", "2",
-            "--seed", "3", "--no-progress"]
-    proc = subprocess.Popen([sys.executable, "-m", "pushbot.cli", *args],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    args = [
+        "dataset",
+        "generate",
+        "--out",
+        str(out),
+        "--shapes",
+        SHAPE,
+        "--configs",
+        "2",
+        "--seed",
+        "3",
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pushbot.cli", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 120
     while time.time() < deadline and not list(out.glob("shards/*/*.parquet")):
         time.sleep(0.05)
@@ -109,14 +138,19 @@ def test_killed_run_resumes_without_loss_or_duplicates(sample, tmp_path):
     proc.wait()
     done = list(out.glob("shards/*/*.parquet"))
     assert len(done) == 1, "the kill should land between the first and the second shard"
-    assert not [f for f in out.rglob("*") if f.name.endswith(".tmp") and f.stat().st_size > 0
-                and f.suffix == ".parquet"]
+    assert not [
+        f
+        for f in out.rglob("*")
+        if f.name.endswith(".tmp") and f.stat().st_size > 0 and f.suffix == ".parquet"
+    ]
     r = cli(*args)
     assert r.returncode == 0, r.stderr
     a, b = read_all(sample), read_all(out)
     assert a.keys() == b.keys() and all(a[k].equals(b[k]) for k in a)
     assert json.loads((out / "manifest.json").read_text())["shards"].keys() == {
-        f"{SHAPE}/000", f"{SHAPE}/001"}
+        f"{SHAPE}/000",
+        f"{SHAPE}/001",
+    }
 
 
 def test_dataset_info_json(sample):
@@ -138,8 +172,17 @@ def test_polygon_file_only_generates_that_object(tmp_path):
     poly = tmp_path / "wedge.yaml"
     poly.write_text("name: wedge\nvertices: [[-0.04, -0.03], [0.05, -0.03], [-0.04, 0.04]]\n")
     out = tmp_path / "user"
-    r = cli("dataset", "generate", "--out", str(out), "--polygon", str(poly), "--configs", "1",
-            "--no-progress")
+    r = cli(
+        "dataset",
+        "generate",
+        "--out",
+        str(out),
+        "--polygon",
+        str(poly),
+        "--configs",
+        "1",
+        "--no-progress",
+    )
     assert r.returncode == 0, r.stderr
     assert [p.parent.name for p in out.glob("shards/*/*.parquet")] == ["wedge"]
 
@@ -148,7 +191,11 @@ def test_polygon_file_only_generates_that_object(tmp_path):
 def test_ray_backend_gives_the_same_shards(sample, tmp_path):
     pytest.importorskip("ray")
     out = tmp_path / "ray"
-    generate(GenerationPlan(out, [get_shape(SHAPE)], configs=2, seed=3), workers=2,
-             backend="ray", progress=False)
+    generate(
+        GenerationPlan(out, [get_shape(SHAPE)], configs=2, seed=3),
+        workers=2,
+        backend="ray",
+        progress=False,
+    )
     a, b = read_all(sample), read_all(out)
     assert a.keys() == b.keys() and all(a[k].equals(b[k]) for k in a)
