@@ -17,6 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from hardware.errors import InvalidInputError, InvalidPolygonError
+from sim_backend.geometry import polygon_area, polygon_centroid
 
 ArrayLike2 = Sequence[float] | np.ndarray
 
@@ -55,22 +56,6 @@ def _as_polygon(vertices: ArrayLike2) -> np.ndarray:
     if polygon_area(v) <= 0.0:
         raise InvalidPolygonError("polygon must be counter-clockwise with positive area")
     return v
-
-
-def polygon_area(vertices: ArrayLike2) -> float:
-    """Signed area (m²) of a polygon; positive when its vertices run counter-clockwise."""
-    v = np.asarray(vertices, dtype=float)
-    x, y = v[:, 0], v[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
-
-
-def polygon_centroid(vertices: ArrayLike2) -> np.ndarray:
-    """Area centroid (m) of a simple counter-clockwise polygon."""
-    v = _as_polygon(vertices)
-    x, y = v[:, 0], v[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
-    w = x * yn - xn * y
-    return np.array([np.sum((x + xn) * w), np.sum((y + yn) * w)]) / (6.0 * polygon_area(v))
 
 
 def _edge_distance_integral(a: np.ndarray, b: np.ndarray) -> float:
