@@ -5,13 +5,12 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from sim_backend import quasistatic
-from sim_backend.geometry import perimeter_point
+from sim_backend.geometry import perimeter_length, perimeter_point
 from sim_backend.physics import DATASET_SETTINGS, REFERENCE_SETTINGS, PushWorld, SimSettings
 from sim_backend.properties import ObjectProperties
 from sim_backend.shapes import Shape, get_shape
@@ -72,9 +71,7 @@ def yaw_spread(settings: SimSettings, shape: Shape) -> dict[str, float]:
 def repeatability(settings: SimSettings, shape: Shape, trials: int = 8) -> dict[str, float]:
     """Std of one push's outcome when the contact is perturbed by up to 0.1 mm."""
     rng = np.random.default_rng(0)
-    perimeter = float(
-        np.sum(np.linalg.norm(np.roll(shape.vertices, -1, 0) - shape.vertices, axis=1))
-    )
+    perimeter = perimeter_length(shape.vertices)
     plan = [(0.3 + rng.uniform(-1e-4, 1e-4) / perimeter, math.radians(20.0)) for _ in range(trials)]
     with PushWorld(settings) as world:
         world.load_object(shape.vertices, _props())
@@ -154,7 +151,3 @@ def run_bench(pushes: int = 40, shape_name: str = "rect_10x8") -> dict[str, Any]
         "repeatability_std": repeatability(DATASET_SETTINGS, shape),
         "limit_surface": limit_surface_agreement(DATASET_SETTINGS),
     }
-
-
-def with_speed(settings: SimSettings, speed: float, hz: float) -> SimSettings:
-    return replace(settings, push_speed=speed, time_step=1.0 / hz)

@@ -27,7 +27,7 @@ from shapely.geometry import Point, Polygon
 
 from hardware.errors import SimulationError
 from sim_backend.bullet import p
-from sim_backend.geometry import convex_split, polygon_area
+from sim_backend.geometry import convex_split
 from sim_backend.properties import ObjectProperties
 
 MAX_COMPOUND_SHAPES = 16
@@ -50,7 +50,6 @@ class SimSettings:
     approach_gap: float = 0.001
     pusher_radius: float = 0.00475
     thickness: float = 0.02
-    maximal_coordinates: bool = False
     cone_friction: bool = True
 
 
@@ -166,7 +165,6 @@ class PushWorld:
             PUSHER_MASS,
             sphere,
             basePosition=self._park,
-            useMaximalCoordinates=False,
             physicsClientId=self.client,
         )
         self.body: int | None = None
@@ -226,7 +224,6 @@ class PushWorld:
             baseVisualShapeIndex=visual,
             baseInertialFramePosition=self._com_local.tolist(),
             baseInertialFrameOrientation=[0.0, 0.0, 0.0, 1.0],
-            useMaximalCoordinates=s.maximal_coordinates,
             physicsClientId=self.client,
         )
         inertia = prism_inertia(vertices, props.mass, s.thickness, com)
@@ -252,7 +249,6 @@ class PushWorld:
         )
         self.vertices = np.asarray(vertices, dtype=float)
         self.properties = props
-        self.area = polygon_area(vertices)
 
     def set_pose(self, pose: np.ndarray) -> None:
         """Place the object frame at world (x, y, θ), at rest, resting on the floor."""

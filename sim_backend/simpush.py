@@ -26,7 +26,12 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from hardware.errors import DatasetError, InvalidInputError
-from sim_backend.geometry import perimeter_point, rasterize_polygon, transform_points
+from sim_backend.geometry import (
+    perimeter_length,
+    perimeter_point,
+    rasterize_polygon,
+    transform_points,
+)
 from sim_backend.physics import DATASET_SETTINGS, PushWorld, SimSettings
 from sim_backend.properties import CONFIGURATIONS_PER_SHAPE, draw_configurations, shape_seed
 from sim_backend.shapes import Shape
@@ -67,9 +72,7 @@ def unpack_mask(blob: bytes, size: int = MASK_SIZE) -> np.ndarray:
 
 def push_plan(shape: Shape, rng: np.random.Generator) -> list[tuple[float, float]]:
     """(contact fraction s, angle rad) for ~18 evenly spread contacts x 10 directions, perturbed."""
-    perimeter = float(
-        np.sum(np.linalg.norm(np.roll(shape.vertices, -1, 0) - shape.vertices, axis=1))
-    )
+    perimeter = perimeter_length(shape.vertices)
     plan = []
     for k in range(CONTACT_POINTS):
         for angle_deg in DIRECTIONS_DEG:
