@@ -38,33 +38,57 @@ def _plan(count: int) -> list[tuple[float, float]]:
 
 
 def _run(
-    world: PushWorld, shape: Shape, plan: list[tuple[float, float]], yaw: float = 0.0
+    world: PushWorld,
+    shape: Shape,
+    plan: list[tuple[float, float]],
+    yaw: float = 0.0,
+    canonical: bool = True,
 ) -> np.ndarray:
+    """Deltas of the planned pushes, each from rest at world yaw `yaw`.
+
+    `canonical` uses the simulator's yaw-0 path (as the dataset does); otherwise the object is
+    placed at `yaw` in pybullet itself, which shows pybullet's own anisotropy.
+    """
     out = []
     for s, angle in plan:
         contact, normal = perimeter_point(shape.vertices, s)
+        if canonical:
+            out.append(world.push_from_rest(yaw, contact, normal, angle, 0.03).delta)
+            continue
         world.set_pose(np.array([0.0, 0.0, yaw]))
         world.settle()
         out.append(world.push(contact, normal, angle, 0.03).delta)
     return np.array(out)
 
 
-def pushes_per_second(settings: SimSettings, shape: Shape, count: int) -> tuple[float, np.ndarray]:
-    """Pushes per second on one core, reset and settling included, plus the deltas."""
-    with PushWorld(settings) as world:
-        world.load_object(shape.vertices, _props())
-        start = time.perf_counter()
-        deltas = _run(world, shape, _plan(count))
-        return count / (time.perf_counter() - start), deltas
+def pushes_per_second(
+    settings: SimSettings, shapes: list[Shape], count: int
+) -> tuple[float, np.ndarray]:
+    """Pushes per second on one core over `count` pushes on each shape (reset and settling
+    included), plus the deltas, shape after shape."""
+    deltas, elapsed = [], 0.0
+    for shape in shapes:
+        with PushWorld(settings) as world:
+            world.load_object(shape.vertices, _props(mu_c=0.5))
+            start = time.perf_counter()
+            deltas.append(_run(world, shape, _plan(count)))
+            elapsed += time.perf_counter() - start
+    return count * len(shapes) / elapsed, np.concatenate(deltas)
 
 
-def yaw_spread(settings: SimSettings, shape: Shape) -> dict[str, float]:
-    """Spread (max - min) of one object-frame push's outcome over world yaws 0-90 deg."""
-    plan = [(0.3, math.radians(20.0))]
+#: (contact fraction, angle in degrees) pushes whose outcome is compared over world yaws.
+YAW_PUSHES = ((0.3, 20.0), (0.6, 10.0))
+
+
+def yaw_spread(settings: SimSettings, shape: Shape, canonical: bool) -> dict[str, float]:
+    """Largest spread (max - min) of an object-frame push's outcome over world yaws 0-90 deg."""
+    plan = [(s, math.radians(a)) for s, a in YAW_PUSHES]
     with PushWorld(settings) as world:
         world.load_object(shape.vertices, _props())
-        d = np.array([_run(world, shape, plan, math.radians(y))[0] for y in range(0, 91, 15)])
-    ptp = np.ptp(d, axis=0)
+        d = np.array(
+            [_run(world, shape, plan, math.radians(y), canonical) for y in range(0, 91, 10)]
+        )
+    ptp = np.ptp(d, axis=0).max(axis=0)
     return {"dx_mm": ptp[0] * 1e3, "dy_mm": ptp[1] * 1e3, "dtheta_deg": math.degrees(ptp[2])}
 
 
@@ -121,21 +145,23 @@ def limit_surface_agreement(settings: SimSettings) -> dict[str, Any]:
     }
 
 
-def run_bench(pushes: int = 40, shape_name: str = "rect_10x8") -> dict[str, Any]:
-    """Every figure of `pushbot bench sim`."""
-    shape = get_shape(shape_name)
-    rate, fast = pushes_per_second(DATASET_SETTINGS, shape, pushes)
-    naive_count = max(4, pushes // 4)
-    naive_rate, ref = pushes_per_second(REFERENCE_SETTINGS, shape, naive_count)
-    diff = np.abs(fast[:naive_count] - ref)
+#: Convex and concave, few and many vertices, 1 to 4 convex pieces.
+BENCH_SHAPES = ("rect_10x8", "l_shape_12x9", "star5_12", "ellipse_16x9")
+
+
+def run_bench(pushes: int = 20, shape_names: tuple[str, ...] = BENCH_SHAPES) -> dict[str, Any]:
+    """Every figure of `pushbot bench sim` (`pushes` per shape)."""
+    shapes = [get_shape(name) for name in shape_names]
+    rate, fast = pushes_per_second(DATASET_SETTINGS, shapes, pushes)
+    naive_rate, ref = pushes_per_second(REFERENCE_SETTINGS, shapes, pushes)
+    diff = np.abs(fast - ref)
     full = 69 * 200 * 180
     cores = os.cpu_count() or 1
     return {
-        "shape": shape.name,
-        "dataset_settings": {
-            "time_step_s": DATASET_SETTINGS.time_step,
-            "push_speed_m_s": DATASET_SETTINGS.push_speed,
-        },
+        "shapes": list(shape_names),
+        "pushes_per_shape": pushes,
+        "dataset_settings": _settings_json(DATASET_SETTINGS),
+        "reference_settings": _settings_json(REFERENCE_SETTINGS),
         "pushes_per_s_per_core": rate,
         "naive_pushes_per_s_per_core": naive_rate,
         "speedup": rate / naive_rate,
@@ -145,9 +171,20 @@ def run_bench(pushes: int = 40, shape_name: str = "rect_10x8") -> dict[str, Any]
         "vs_reference_max_translation_mm": float(np.max(np.hypot(diff[:, 0], diff[:, 1])) * 1e3),
         "vs_reference_max_rotation_deg": float(np.degrees(np.max(diff[:, 2]))),
         "determinism_bitwise": bool(
-            np.array_equal(fast, pushes_per_second(DATASET_SETTINGS, shape, pushes)[1])
+            np.array_equal(
+                fast[:pushes], pushes_per_second(DATASET_SETTINGS, shapes[:1], pushes)[1]
+            )
         ),
-        "yaw_spread": yaw_spread(DATASET_SETTINGS, shape),
-        "repeatability_std": repeatability(DATASET_SETTINGS, shape),
+        "yaw_spread": yaw_spread(DATASET_SETTINGS, shapes[0], canonical=True),
+        "yaw_spread_pybullet_raw": yaw_spread(DATASET_SETTINGS, shapes[0], canonical=False),
+        "repeatability_std": repeatability(DATASET_SETTINGS, shapes[0]),
         "limit_surface": limit_surface_agreement(DATASET_SETTINGS),
+    }
+
+
+def _settings_json(settings: SimSettings) -> dict[str, float]:
+    return {
+        "time_step_s": settings.time_step,
+        "push_speed_m_s": settings.push_speed,
+        "solver_iterations": settings.solver_iterations,
     }

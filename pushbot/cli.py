@@ -120,7 +120,9 @@ def _parser() -> argparse.ArgumentParser:
         formatter_class=_Formatter,
         epilog="example:\n  pushbot bench sim --json",
     )
-    bsim.add_argument("--pushes", type=int, default=40, help="pushes timed at dataset settings")
+    bsim.add_argument(
+        "--pushes", type=int, default=20, help="pushes on each of the 4 bench shapes (default 20)"
+    )
     bsim.add_argument("--json", action="store_true")
     bsim.set_defaults(run=_bench_sim)
     return top
@@ -213,10 +215,11 @@ def _bench_sim(args: argparse.Namespace) -> int:
         f"vs reference: max {result['vs_reference_max_translation_mm']:.2f} mm, "
         f"{result['vs_reference_max_rotation_deg']:.2f}°"
     )
-    ys = result["yaw_spread"]
-    print(
-        f"yaw spread: dx {ys['dx_mm']:.2f} mm, dy {ys['dy_mm']:.2f} mm, dθ {ys['dtheta_deg']:.2f}°"
-    )
+    for label, key in (("yaw spread", "yaw_spread"), ("  raw pybullet", "yaw_spread_pybullet_raw")):
+        ys = result[key]
+        print(
+            f"{label}: dx {ys['dx_mm']:.2f} mm, dy {ys['dy_mm']:.2f} mm, dθ {ys['dtheta_deg']:.2f}°"
+        )
     ls = result["limit_surface"]
     print(
         f"vs limit-surface model: {ls['mean_translation_error_mm']:.2f} mm, "

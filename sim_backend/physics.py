@@ -4,14 +4,19 @@ The measured pybullet traps (see the guide) and how this module meets each of th
 
 * friction combines as a product: the object gets ``lateralFriction=1.0``; the floor carries
   mu_s and the pusher mu_c, so the effective coefficients are the asked ones;
-* a teleported pusher has no velocity in the solver: every step sets its pose *and* velocity;
+* a teleported pusher has no velocity in the solver (and even with its velocity set each step
+  its contact slid where it should stick): the pusher is dragged by a fixed constraint;
 * a flat bottom makes 2-4 flickering floor contacts: the object stands on small support spheres
   (equal-area centres of its footprint) on a compliant floor, so the pressure distribution is a
   well-posed elastic one and does not depend on the world yaw;
 * ``createCollisionShapeArray`` keeps 16 shapes: convex pieces + supports are kept within 16;
 * OBJ files are cached by name: each piece gets a unique file name;
 * ``getBasePositionAndOrientation`` is the CoM frame: poses are converted to the object frame;
-* inertia is set with ``changeDynamics(localInertiaDiagonal=...)``.
+* inertia is set with ``changeDynamics(localInertiaDiagonal=...)``, together with the mass:
+  for a maximal-coordinates body pybullet otherwise resets the mass to 0 (NaN poses follow).
+
+The object is a maximal-coordinates rigid body: 2.5x cheaper per contact than a multibody, with
+the same outcomes (measured).
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ from __future__ import annotations
 import math
 import tempfile
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +37,10 @@ from sim_backend.properties import ObjectProperties
 
 MAX_COMPOUND_SHAPES = 16
 PUSHER_MASS = 1.0
+PUSHER_MAX_FORCE = 50.0
+PUSHER_PARK = (10.0, 10.0)
+#: pybullet pads every convex mesh by this much (measured: contact 1 mm before the face).
+MESH_MARGIN = 0.001
 GRAVITY = 9.81
 
 
@@ -53,11 +62,11 @@ class SimSettings:
     cone_friction: bool = True
 
 
-#: The paper's quasi-static setting: 6 mm/s, at pybullet's default 240 Hz.
+#: The paper's quasi-static setting: 6 mm/s, at pybullet's default 240 Hz, 50 solver iterations.
 REFERENCE_SETTINGS = SimSettings()
-#: The dataset's setting. Faster pushes and coarser steps were measured to leave the reference by
-#: more than 0.5 mm / 0.5° (docs/simulator.md), so the dataset uses the reference itself.
-DATASET_SETTINGS = REFERENCE_SETTINGS
+#: The dataset's setting: 12 mm/s and 20 solver iterations stayed within 0.45 mm / 0.26° of the
+#: reference on 80 pushes over four shapes; 15 mm/s and 15 iterations did not (docs/simulator.md).
+DATASET_SETTINGS = replace(REFERENCE_SETTINGS, push_speed=0.012, solver_iterations=20)
 
 
 def wrap_angle(theta: float) -> float:
@@ -140,6 +149,26 @@ class PushOutcome:
     com_before: np.ndarray
     com_after: np.ndarray
 
+    def rotated(self, yaw: float) -> PushOutcome:
+        """The same push with the whole world turned by `yaw` about the origin."""
+        r = rotation(yaw)
+
+        def pose(v: np.ndarray) -> np.ndarray:
+            return np.array([*(r @ v[:2]), wrap_angle(v[2] + yaw)])
+
+        def point(v: np.ndarray) -> np.ndarray:
+            return np.array([*(r @ v[:2]), *v[2:]])
+
+        return PushOutcome(
+            pose_before=pose(self.pose_before),
+            pose_after=pose(self.pose_after),
+            delta=self.delta,
+            pusher_start=point(self.pusher_start),
+            pusher_end=point(self.pusher_end),
+            com_before=point(self.com_before),
+            com_after=point(self.com_after),
+        )
+
 
 class PushWorld:
     """A pybullet DIRECT world with a floor, one object and a kinematic spherical pusher."""
@@ -158,21 +187,33 @@ class PushWorld:
         )
         plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=self.client)
         self.floor = p.createMultiBody(0, plane, physicsClientId=self.client)
-        sphere = p.createCollisionShape(
-            p.GEOM_SPHERE, radius=settings.pusher_radius, physicsClientId=self.client
-        )
-        self.pusher = p.createMultiBody(
-            PUSHER_MASS,
-            sphere,
-            basePosition=self._park,
-            physicsClientId=self.client,
-        )
+        self.pusher = self._create_pusher()
         self.body: int | None = None
         self.vertices: np.ndarray | None = None
         self.properties: ObjectProperties | None = None
         self._com_local = np.zeros(3)
 
-    _park = (0.0, 0.0, 1.0)
+    def _create_pusher(self) -> int:
+        """A dynamic sphere; each push drags it along the push line with a fixed constraint."""
+        s, c = self.settings, self.client
+        sphere = p.createCollisionShape(p.GEOM_SPHERE, radius=s.pusher_radius, physicsClientId=c)
+        return p.createMultiBody(PUSHER_MASS, sphere, basePosition=self._park, physicsClientId=c)
+
+    @property
+    def _park(self) -> tuple[float, float, float]:
+        """Resting on the floor, far from any object (a free pusher above it would fall on it)."""
+        return (PUSHER_PARK[0], PUSHER_PARK[1], self.settings.pusher_radius)
+
+    @property
+    def push_height(self) -> float:
+        """Height of the pusher centre: mid-way up the object's side."""
+        s = self.settings
+        return 2.0 * s.support_radius - s.support_sink + s.thickness / 2.0
+
+    def pusher_position(self) -> np.ndarray:
+        """World (x, y) of the pusher centre."""
+        position, _ = p.getBasePositionAndOrientation(self.pusher, physicsClientId=self.client)
+        return np.array(position[:2])
 
     # -- object -------------------------------------------------------------------------------
     def load_object(self, vertices: np.ndarray, props: ObjectProperties) -> None:
@@ -186,13 +227,16 @@ class PushWorld:
             raise SimulationError(f"object needs {len(pieces)} convex pieces; at most 13 supported")
         supports = support_centres(vertices, n_support)
         lift = 2.0 * s.support_radius - s.support_sink
-        types, radii, files, positions = [], [], [], []
+        types, radii, files, positions, visual_files = [], [], [], [], []
         for piece in pieces:
-            path = Path(self._tmp.name) / f"piece-{uuid.uuid4().hex}.obj"
-            _write_prism_obj(path, piece, lift, lift + s.thickness)
+            collision_path = Path(self._tmp.name) / f"piece-{uuid.uuid4().hex}.obj"
+            _write_prism_obj(collision_path, inset_for_margin(piece), lift, lift + s.thickness)
+            visual_path = Path(self._tmp.name) / f"visual-{uuid.uuid4().hex}.obj"
+            _write_prism_obj(visual_path, piece, lift, lift + s.thickness)
             types.append(p.GEOM_MESH)
             radii.append(0.0)
-            files.append(str(path))
+            files.append(str(collision_path))
+            visual_files.append(str(visual_path))
             positions.append([0.0, 0.0, 0.0])
         for q in supports:
             types.append(p.GEOM_SPHERE)
@@ -210,7 +254,7 @@ class PushWorld:
         n_pieces = len(pieces)
         visual = p.createVisualShapeArray(
             shapeTypes=types[:n_pieces],
-            fileNames=files[:n_pieces],
+            fileNames=visual_files,
             meshScales=[[1, 1, 1]] * n_pieces,
             visualFramePositions=positions[:n_pieces],
             rgbaColors=[[0.85, 0.45, 0.2, 1.0]] * n_pieces,
@@ -224,6 +268,7 @@ class PushWorld:
             baseVisualShapeIndex=visual,
             baseInertialFramePosition=self._com_local.tolist(),
             baseInertialFrameOrientation=[0.0, 0.0, 0.0, 1.0],
+            useMaximalCoordinates=1,
             physicsClientId=self.client,
         )
         inertia = prism_inertia(vertices, props.mass, s.thickness, com)
@@ -235,6 +280,7 @@ class PushWorld:
             self.body,
             -1,
             lateralFriction=1.0,
+            mass=props.mass,
             localInertiaDiagonal=inertia.tolist(),
             linearDamping=0.0,
             angularDamping=0.0,
@@ -245,7 +291,10 @@ class PushWorld:
             floor_dynamics.update(contactStiffness=stiffness, contactDamping=damping)
         p.changeDynamics(self.floor, -1, **floor_dynamics, physicsClientId=self.client)
         p.changeDynamics(
-            self.pusher, -1, lateralFriction=props.contact_friction, physicsClientId=self.client
+            self.pusher,
+            -1,
+            lateralFriction=props.contact_friction,
+            physicsClientId=self.client,
         )
         self.vertices = np.asarray(vertices, dtype=float)
         self.properties = props
@@ -292,7 +341,7 @@ class PushWorld:
 
         The pusher starts `approach_gap` short of touching the contact point along the push line,
         moves at constant speed until it has travelled `length` beyond first contact, and is
-        lifted away; the object then comes to rest before its pose is read.
+        parked away; the object then comes to rest before its pose is read.
         """
         self._require_object()
         s = self.settings
@@ -311,28 +360,34 @@ class PushWorld:
         direction = r0 @ d_obj
         travel = length + back
         steps = max(1, int(round(travel / (s.push_speed * s.time_step))))
-        height = 2.0 * s.support_radius - s.support_sink + s.thickness / 2.0
-        velocity = direction * (travel / (steps * s.time_step))
-        for k in range(steps):
-            pos = start + direction * (travel * k / steps)
-            p.resetBasePositionAndOrientation(
-                self.pusher, [pos[0], pos[1], height], [0, 0, 0, 1], physicsClientId=self.client
+        # A fixed constraint drags the dynamic pusher along the push line, so its velocity is the
+        # solver's own and the contact carries friction. (A sphere teleported each step, even
+        # with its velocity set, slid over the object where it should stick: mu_c 0.1 and 1 gave
+        # one result; a velocity-driven prismatic joint lagged and converged worse with speed.)
+        c, height = self.client, self.push_height
+        self._place_pusher((start[0], start[1], height))
+        drive = p.createConstraint(
+            self.pusher,
+            -1,
+            -1,
+            -1,
+            p.JOINT_FIXED,
+            [0, 0, 0],
+            [0, 0, 0],
+            [start[0], start[1], height],
+            physicsClientId=c,
+        )
+        for k in range(1, steps + 1):
+            target = start + direction * (travel * k / steps)
+            p.changeConstraint(
+                drive,
+                [target[0], target[1], height],
+                maxForce=PUSHER_MAX_FORCE,
+                physicsClientId=c,
             )
-            p.resetBaseVelocity(
-                self.pusher, [velocity[0], velocity[1], 0.0], [0, 0, 0], physicsClientId=self.client
-            )
-            # Cancel gravity on the pusher: a falling pusher rubs the object vertically and uses
-            # up its friction cone, turning sticking pushes into sliding ones.
-            p.applyExternalForce(
-                self.pusher,
-                -1,
-                [0.0, 0.0, PUSHER_MASS * GRAVITY],
-                [pos[0], pos[1], height],
-                p.WORLD_FRAME,
-                physicsClientId=self.client,
-            )
-            p.stepSimulation(physicsClientId=self.client)
-        end = start + direction * travel
+            p.stepSimulation(physicsClientId=c)
+        p.removeConstraint(drive, physicsClientId=c)
+        end = self.pusher_position()
         self.settle(s.rest_time)
         pose1 = self.pose()
         if not np.all(np.isfinite(pose1)):
@@ -347,11 +402,33 @@ class PushWorld:
             com_after=self.com(),
         )
 
+    def push_from_rest(
+        self,
+        yaw: float,
+        contact: np.ndarray,
+        inward_normal: np.ndarray,
+        angle: float,
+        length: float,
+    ) -> PushOutcome:
+        """Reset the object at the origin with world yaw `yaw`, let it settle, and push it.
+
+        pybullet's floor friction is anisotropic with a 90° period: the same object-frame push
+        at another world yaw differed by up to 1.8 mm / 3.1° (docs/simulator.md). So the push is
+        simulated at yaw 0 and the outcome turned to `yaw`, which makes it exactly independent
+        of the world yaw (the anisotropy stays, as one fixed bias in the object frame).
+        """
+        self.set_pose(np.zeros(3))
+        self.settle()
+        return self.push(contact, inward_normal, angle, length).rotated(yaw)
+
     def _park_pusher(self) -> None:
-        p.resetBasePositionAndOrientation(
-            self.pusher, self._park, [0, 0, 0, 1], physicsClientId=self.client
-        )
-        p.resetBaseVelocity(self.pusher, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+        self._place_pusher(self._park)
+
+    def _place_pusher(self, position: tuple[float, float, float]) -> None:
+        """Teleport the pusher there, at rest."""
+        c = self.client
+        p.resetBasePositionAndOrientation(self.pusher, position, [0, 0, 0, 1], physicsClientId=c)
+        p.resetBaseVelocity(self.pusher, [0, 0, 0], [0, 0, 0], physicsClientId=c)
 
     def _require_object(self) -> None:
         if self.body is None:
@@ -368,6 +445,18 @@ class PushWorld:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def inset_for_margin(piece: np.ndarray, margin: float = MESH_MARGIN) -> np.ndarray:
+    """The convex piece shrunk by pybullet's mesh collision margin, which pads it back out.
+
+    A piece too thin to shrink is kept as it is (then up to `margin` too large locally).
+    """
+    inner = Polygon(piece).buffer(-margin, join_style="mitre")
+    if inner.is_empty or inner.geom_type != "Polygon" or inner.area < 0.05 * Polygon(piece).area:
+        return piece
+    coords = np.asarray(inner.exterior.coords)[:-1]
+    return coords if Polygon(coords).exterior.is_ccw else coords[::-1]
 
 
 def _write_prism_obj(path: Path, polygon: np.ndarray, z0: float, z1: float) -> None:

@@ -94,9 +94,7 @@ def simulate_shard(task: ShardTask) -> dict[str, np.ndarray | list]:
         world.load_object(shape.vertices, props)
         for index, (s, angle) in enumerate(push_plan(shape, rng)):
             contact, normal = perimeter_point(shape.vertices, s)
-            world.set_pose(pose0)
-            world.settle()
-            out = world.push(contact, normal, angle, PUSH_LENGTH_M)
+            out = world.push_from_rest(props.initial_yaw, contact, normal, angle, PUSH_LENGTH_M)
             row = {
                 "shape": shape.name,
                 "split": shape.split,

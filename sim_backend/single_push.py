@@ -84,9 +84,9 @@ def simulate_push(
     contact, normal = perimeter_point(shape.vertices, request.contact)
     with PushWorld(settings) as world:
         world.load_object(shape.vertices, props)
-        world.set_pose(np.array([0.0, 0.0, props.initial_yaw]))
-        world.settle()
-        return world.push(contact, normal, request.direction, request.length)
+        return world.push_from_rest(
+            props.initial_yaw, contact, normal, request.direction, request.length
+        )
 
 
 def outcome_json(shape: Shape, props: ObjectProperties, outcome: PushOutcome) -> dict[str, Any]:

@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 import pytest
+from shapely.geometry import Polygon
 
 from sim_backend.bullet import p
 from sim_backend.geometry import convex_split, rasterize_polygon, transform_points
 from sim_backend.physics import (
-    MAX_COMPOUND_SHAPES,
     REFERENCE_SETTINGS,
     PushWorld,
     prism_inertia,
@@ -72,13 +72,12 @@ def test_floor_friction_is_the_asked_coefficient(world, mu_s):
     assert decel == pytest.approx(mu_s * 9.81, rel=0.15)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known defect: the pusher contact slides even at mu_c=1 "
-    "(see docs/simulator.md); the limit-surface model gives dy = 5.2 mm here",
-)
 def test_sticking_pusher_drags_the_object_tangentially(world):
-    """A 45° centred push with mu_c = 1 sticks: the object is dragged sideways (model: 5.2 mm)."""
+    """A 45° centred push with mu_c = 1 sticks and drags the object sideways (model: 5.2 mm).
+
+    Guards the teleported-pusher trap: with its pose and velocity reset each step the pusher slid
+    over the object, and mu_c = 0.1 and 1 gave the same outcome.
+    """
     sticky = push_box(world, 0.0, 45.0, contact_friction=1.0)
     slippery = push_box(world, 0.0, 45.0, contact_friction=0.1)
     assert sticky[1] > 0.003
@@ -86,10 +85,19 @@ def test_sticking_pusher_drags_the_object_tangentially(world):
 
 
 def test_outcome_does_not_depend_on_world_yaw(world):
-    d = np.array([push_box(world, 0.02, 15.0, yaw=math.radians(y)) for y in range(0, 91, 15)])
-    spread = np.ptp(d, axis=0)
+    """The same object-frame push at world yaws 0-90°: one delta, and world poses turned along."""
+    world.load_object(BOX, props())
+    outs = [
+        world.push_from_rest(math.radians(y), FACE[0] + [0, 0.02], FACE[1], math.radians(15), 0.03)
+        for y in range(0, 91, 15)
+    ]
+    spread = np.ptp([o.delta for o in outs], axis=0)
     assert spread[0] <= 1.5e-3 and spread[1] <= 1.5e-3
     assert math.degrees(spread[2]) <= 1.5
+    turned = outs[0].rotated(math.radians(90))
+    np.testing.assert_allclose(outs[-1].pose_after, turned.pose_after, atol=1e-9)
+    np.testing.assert_allclose(outs[-1].pusher_start, turned.pusher_start, atol=1e-9)
+    assert outs[-1].pose_before[2] == pytest.approx(math.radians(90))
 
 
 def test_mirrored_pushes_give_mirrored_outcomes(world):
@@ -135,16 +143,26 @@ def test_inertia_is_set_as_asked(world):
     assert info[0] == pytest.approx(0.2)
 
 
-def test_concave_object_keeps_every_convex_piece(world):
-    """createCollisionShapeArray drops shapes past 16: pieces + supports stay within it."""
-    shape = get_shape("u_shape_12x10")
+@pytest.mark.parametrize("name", ["u_shape_12x10", "star5_12"])
+def test_concave_object_keeps_every_convex_piece(world, name):
+    """createCollisionShapeArray drops shapes past 16: a ray down through each piece must hit."""
+    shape = get_shape(name)
     pieces = convex_split(shape.vertices)
     assert len(pieces) >= 2
     world.load_object(shape.vertices, props())
-    data = p.getCollisionShapeData(world.body, -1, physicsClientId=world.client)
-    assert len(data) <= MAX_COMPOUND_SHAPES
-    meshes = [d for d in data if d[2] == p.GEOM_MESH]
-    assert len(meshes) == len(pieces)
+    world.set_pose(np.zeros(3))
+    inside = [Polygon(piece).representative_point() for piece in pieces]
+    rays = p.rayTestBatch(
+        [[q.x, q.y, 0.5] for q in inside],
+        [[q.x, q.y, 0.0] for q in inside],
+        physicsClientId=world.client,
+    )
+    assert [hit[0] for hit in rays] == [world.body] * len(pieces)
+    assert all(hit[3][2] > world.settings.thickness for hit in rays)  # the top face, not a support
+    world.settle(0.5)  # and the supports (sent after the pieces) keep it level
+    _, quat = p.getBasePositionAndOrientation(world.body, physicsClientId=world.client)
+    roll, pitch, _ = p.getEulerFromQuaternion(quat)
+    assert abs(math.degrees(roll)) < 0.1 and abs(math.degrees(pitch)) < 0.1
 
 
 def test_reloading_another_shape_is_not_served_from_a_cache(world):
@@ -186,3 +204,16 @@ def test_rasterised_mask_matches_pybullet_renderer(world):
     rows = np.nonzero(ours.any(axis=1))[0]
     # The object sits at +y, so it occupies the upper half of the image (row 0 is the +y edge).
     assert rows.mean() < size / 2
+
+
+@pytest.mark.parametrize("gap", [0.002, 0.0005])
+def test_contact_begins_at_the_polygon_face(world, gap):
+    """pybullet pads convex meshes by a margin; the pieces are inset so contact is at the face."""
+    world.load_object(BOX, props())
+    world.set_pose(np.zeros(3))
+    x = -0.05 - world.settings.pusher_radius - gap
+    p.resetBasePositionAndOrientation(
+        world.pusher, [x, 0.0, world.push_height], [0, 0, 0, 1], physicsClientId=world.client
+    )
+    points = p.getClosestPoints(world.body, world.pusher, 0.01, physicsClientId=world.client)
+    assert min(cp[8] for cp in points) == pytest.approx(gap, abs=5e-5)
