@@ -217,3 +217,21 @@ def test_contact_begins_at_the_polygon_face(world, gap):
     )
     points = p.getClosestPoints(world.body, world.pusher, 0.01, physicsClientId=world.client)
     assert min(cp[8] for cp in points) == pytest.approx(gap, abs=5e-5)
+
+
+def test_sticking_pushes_follow_the_limit_surface_model():
+    """Off-centre sticking pushes on a uniform box: pybullet within 1.5x of the ellipsoidal model.
+
+    Measured at 1.2x (docs/simulator.md); the teleported pusher this replaced gave 1.7x.
+    """
+    from pushbot.bench_sim import limit_surface_agreement
+    from sim_backend.physics import DATASET_SETTINGS
+
+    result = limit_surface_agreement(DATASET_SETTINGS)
+    assert result["mean_translation_error_mm"] < 2.5
+    assert result["mean_rotation_error_deg"] < 2.5
+    for push in result["pushes"]:
+        sim, model = push["sim"][2], push["model"][2]
+        if abs(model) > 3.0:
+            assert np.sign(sim) == np.sign(model)
+            assert abs(sim) < 1.5 * abs(model) + 1.0
