@@ -25,3 +25,7 @@ class DatasetError(PushbotError):
 
 class SimulationError(PushbotError):
     """The simulator could not carry out a request (e.g. the pusher lost the object)."""
+
+
+class CheckpointError(PushbotError):
+    """A model checkpoint or weight file is corrupt, of another version or for another model."""

@@ -434,3 +434,29 @@ def rasterize_polygon(
     np.add.at(diff, (row_idx, ce), -1)
     mask[:] = np.cumsum(diff[:, :size], axis=1) > 0
     return mask
+
+
+def pusher_path(
+    contact: ArrayLike2D,
+    inward_normal: ArrayLike2D,
+    angle: float | np.ndarray,
+    length: float,
+    pusher_radius: float,
+    approach_gap: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end of the pusher centre for pushes given as contact, normal, angle, length.
+
+    Broadcasts over leading axes. The pusher starts ``approach_gap`` short of touching the contact
+    point along the push line (angle from the inward normal, CCW positive) and ends after moving
+    ``length`` beyond first contact; this is the path the simulator executes.
+    """
+    c = np.asarray(contact, dtype=np.float64)
+    n = np.asarray(inward_normal, dtype=np.float64)
+    a = np.asarray(angle, dtype=np.float64)
+    cos, sin = np.cos(a)[..., None], np.sin(a)[..., None]
+    d = np.concatenate(
+        [cos * n[..., :1] - sin * n[..., 1:], sin * n[..., :1] + cos * n[..., 1:]], -1
+    )
+    back = approach_gap / cos
+    start = c - n * pusher_radius - d * back
+    return start, start + d * (length + back)

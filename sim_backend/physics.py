@@ -32,7 +32,7 @@ from shapely.geometry import Point, Polygon
 
 from hardware.errors import SimulationError
 from sim_backend.bullet import p
-from sim_backend.geometry import convex_split
+from sim_backend.geometry import convex_split, pusher_path
 from sim_backend.properties import ObjectProperties
 
 MAX_COMPOUND_SHAPES = 16
@@ -355,7 +355,7 @@ class PushWorld:
         n_obj = np.asarray(inward_normal, dtype=float)
         d_obj = rotation(angle) @ n_obj
         back = s.approach_gap / math.cos(angle)
-        start_obj = np.asarray(contact) - n_obj * s.pusher_radius - d_obj * back
+        start_obj, _ = pusher_path(contact, n_obj, angle, length, s.pusher_radius, s.approach_gap)
         start = pose0[:2] + r0 @ start_obj
         direction = r0 @ d_obj
         travel = length + back

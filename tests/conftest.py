@@ -1,0 +1,31 @@
+"""Shared fixtures: a tiny real SimPush dataset and a briefly trained checkpoint."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from pushbot.training import TrainConfig, train
+from sim_backend.shapes import get_shape
+from sim_backend.simpush import GenerationPlan, generate
+
+TINY_SHAPES = ("rect_10x8", "star5_12")  # one train shape, one test shape
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """2 shapes x 2 configurations of real simulated pushes (720 pushes)."""
+    out = tmp_path_factory.mktemp("simpush") / "tiny"
+    plan = GenerationPlan(out=out, shapes=[get_shape(n) for n in TINY_SHAPES], configs=2, seed=0)
+    generate(plan, workers=2, progress=False)
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_checkpoint(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An `anp` checkpoint after a few steps (for loading and evaluation tests, not accuracy)."""
+    out = tmp_path_factory.mktemp("ckpt") / "anp.pt"
+    train(TrainConfig(data=tiny_dataset, model="anp", out=out, epochs=1, max_steps=2,
+                      batch_size=4, tuples_per_config=8, progress=False))  # fmt: skip
+    return out

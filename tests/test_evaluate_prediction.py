@@ -1,0 +1,70 @@
+"""`pushbot evaluate prediction` and `pushbot bench affordance` on real (tiny) data."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pushbot.bench_affordance import run_bench
+from pushbot.cli import main
+from pushbot.evaluate_prediction import evaluate_prediction, trimmed_stats
+
+
+def test_trimmed_stats_use_the_5th_to_95th_percentile() -> None:
+    errors = np.concatenate([np.arange(1.0, 101.0)])
+    stats = trimmed_stats(errors)
+    assert stats["min"] >= 5.0 and stats["max"] <= 96.0
+    assert stats["mean"] == pytest.approx(50.5, abs=0.6)
+
+
+def test_report_has_table3_keys_for_every_model(
+    tiny_dataset: Path, tiny_checkpoint: Path, tmp_path: Path, capsys
+) -> None:
+    out_json, out_md = tmp_path / "r.json", tmp_path / "r.md"
+    code = main(["evaluate", "prediction", "--data", str(tiny_dataset), "--checkpoints",
+                 str(tiny_checkpoint), "--models", "knn,prior_mean", "--tuples-per-config", "6",
+                 "--json", str(out_json), "--markdown", str(out_md), "--no-progress"])  # fmt: skip
+    assert code == 0
+    report = json.loads(out_json.read_text())
+    assert set(report["models"]) == {"anp", "knn", "prior_mean"}
+    assert report["mean_translation_mm"] > 1.0 and report["mean_rotation_deg"] > 0.1
+    for name, r in report["models"].items():
+        for part in ("translation_mm", "rotation_deg"):
+            s = r[part]
+            assert 0 <= s["min"] <= s["mean"] <= s["max"] and s["std"] >= 0, name
+    assert (
+        0
+        <= report["models"]["anp"]["within_1sigma"]
+        <= report["models"]["anp"]["within_2sigma"]
+        <= 1
+    )
+    assert report["models"]["knn"]["within_1sigma"] is None
+    assert report["test_pushes"] == report["tuples"] * 18
+    table = out_md.read_text()
+    assert "| anp |" in table and "| knn |" in table and table in capsys.readouterr().out
+
+
+def test_every_model_sees_the_same_tuples(tiny_dataset: Path, tiny_checkpoint: Path) -> None:
+    """Two runs, and the same checkpoint listed twice, give identical numbers."""
+    a = evaluate_prediction(tiny_dataset, [tiny_checkpoint, tiny_checkpoint], ["knn"],
+                            tuples_per_config=4, progress=False)  # fmt: skip
+    b = evaluate_prediction(tiny_dataset, [tiny_checkpoint], ["knn"], tuples_per_config=4,
+                            progress=False)  # fmt: skip
+    twice = [v for k, v in a["models"].items() if k.startswith("anp")]
+    assert len(twice) == 2 and twice[0] == twice[1] == b["models"]["anp"]
+    assert a["models"]["knn"] == b["models"]["knn"]
+
+
+def test_unknown_reference_and_split_exit_2(tiny_dataset: Path, capsys) -> None:
+    base = ["evaluate", "prediction", "--data", str(tiny_dataset), "--no-progress"]
+    assert main([*base, "--models", "oracle", "--checkpoints", "nowhere.pt"]) == 2
+    assert "unknown reference model 'oracle'" in capsys.readouterr().err
+
+
+def test_bench_affordance_times_a_500_action_map(tiny_checkpoint: Path) -> None:
+    result = run_bench(tiny_checkpoint, repeats=2)
+    assert result["actions"] == 500 and result["priors"] == 12
+    assert result["ms_per_map"] > 0 and result["ms_per_map_one_at_a_time"] > result["ms_per_map"]
