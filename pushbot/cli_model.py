@@ -30,7 +30,8 @@ def register(groups: Subparsers, bench_cmds: Subparsers, formatter: type) -> Sub
         "--out runs/anp.pt\n  torchrun --nproc-per-node 2 -m pushbot.cli train --data "
         "data/simpush --model anp --out runs/anp.pt",
     )
-    train.add_argument("--data", type=Path, required=True, help="dataset directory")
+    train.add_argument("--data", type=Path, nargs="+", required=True,
+                       help="dataset directory (several: their shards are pooled)")  # fmt: skip
     train.add_argument("--model", required=True, choices=sorted(TRAINABLE))
     train.add_argument("--out", type=Path, required=True, help="checkpoint file to write")
     train.add_argument("--epochs", type=int, default=20)

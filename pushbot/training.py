@@ -14,7 +14,7 @@ import math
 import os
 import time
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +24,7 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
-from hardware.errors import CheckpointError, InvalidInputError
+from hardware.errors import CheckpointError, DatasetError, InvalidInputError
 from pushbot.checkpoint import (
     Normalisation,
     atomic_torch_save,
@@ -49,7 +49,7 @@ VALIDATION_TUPLES_PER_CONFIG = 10
 
 @dataclass
 class TrainConfig:
-    data: Path
+    data: Path | list[Path]  # one dataset directory or several (their shards are pooled)
     model: str
     out: Path
     epochs: int = 20
@@ -66,7 +66,6 @@ class TrainConfig:
     resume: bool = False
     progress: bool = True
     device: str | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
 
     def resolved_batch_size(self) -> int:
         return self.batch_size or TRAINABLE[self.model].batch_size
@@ -155,6 +154,7 @@ def write_curves(history: list[dict[str, float]], out: Path) -> tuple[Path, Path
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     csv_path = out.with_suffix(".curves.csv")
     png_path = out.with_suffix(".curves.png")
@@ -176,6 +176,7 @@ def write_curves(history: list[dict[str, float]], out: Path) -> tuple[Path, Path
     axes[2].plot(epochs, [h["val_rotation_deg"] for h in history], "o-")
     axes[2].set_title("validation rotation error (deg)")
     for ax in axes:
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel("epoch")
         ax.grid(alpha=0.3)
     fig.suptitle(f"{out.name}")
@@ -216,11 +217,14 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     if device.type == "cuda" and world > 1:
         device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
     rep = RepresentationConfig(crop_px=cfg.crop_px)
-    fit_shards = select_shards(cfg.data, "train", "fit")
-    try:
-        val_shards = select_shards(cfg.data, "train", "validation")
-    except Exception:  # noqa: BLE001 - a tiny dataset may have no held-out configuration
-        val_shards = []
+    directories = cfg.data if isinstance(cfg.data, list) else [cfg.data]
+    fit_shards = [s for d in directories for s in select_shards(d, "train", "fit")]
+    val_shards = []
+    for directory in directories:
+        try:
+            val_shards += select_shards(directory, "train", "validation")
+        except DatasetError:  # a tiny dataset may have no held-out configuration
+            pass
 
     torch.manual_seed(cfg.seed)
     payload: dict[str, Any] | None = read_payload(cfg.out) if cfg.resume else None
@@ -325,6 +329,7 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
 
 def _training_record(cfg: TrainConfig, batch: int, world: int, shards: int) -> dict[str, Any]:
     record = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()}
-    record.update(batch_size=batch, world_size=world, fit_shards=shards)
-    record.pop("extra", None)
+    data = cfg.data if isinstance(cfg.data, list) else [cfg.data]
+    record.update(data=[str(d) for d in data], batch_size=batch, world_size=world,
+                  fit_shards=shards)  # fmt: skip
     return {k: v for k, v in record.items() if v is not None}

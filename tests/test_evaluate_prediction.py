@@ -68,3 +68,20 @@ def test_bench_affordance_times_a_500_action_map(tiny_checkpoint: Path) -> None:
     result = run_bench(tiny_checkpoint, repeats=2)
     assert result["actions"] == 500 and result["priors"] == 12
     assert result["ms_per_map"] > 0 and result["ms_per_map_one_at_a_time"] > result["ms_per_map"]
+
+
+def test_polygon_file_shapes_count_as_test_shapes(tmp_path: Path) -> None:
+    from sim_backend.shapes import load_polygon_file
+    from sim_backend.simpush import GenerationPlan, generate
+
+    poly = tmp_path / "wedge.json"
+    wedge = [[-0.05, -0.03], [0.05, -0.03], [0.0, 0.05]]
+    poly.write_text(json.dumps({"name": "lab_wedge", "vertices": wedge}))
+    data = tmp_path / "user"
+    generate(GenerationPlan(out=data, shapes=[load_polygon_file(poly)], configs=1, seed=0),
+             progress=False)  # fmt: skip
+    report = evaluate_prediction(data, [], ["knn", "prior_mean"], split="test",
+                                 tuples_per_config=3, progress=False)  # fmt: skip
+    assert report["shards"] == 1 and report["test_pushes"] == 3 * 18
+    with pytest.raises(Exception, match="no train shards"):
+        evaluate_prediction(data, [], ["knn"], split="train", progress=False)

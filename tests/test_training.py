@@ -136,3 +136,15 @@ def test_two_ddp_processes_take_the_same_steps_as_one(tiny_dataset: Path, tmp_pa
             preds.append(loaded.model(batch)[0])
     assert torch.allclose(preds[0], preds[1], atol=1e-3), (preds[0] - preds[1]).abs().max()
     assert abs(a["history"][0]["train_loss"] - b["history"][0]["train_loss"]) < 1e-4
+
+
+def test_a_time_budget_ends_training_with_a_checkpoint(tiny_dataset: Path, tmp_path: Path) -> None:
+    from pushbot.training import TrainConfig, train
+
+    out = tmp_path / "budget.pt"
+    summary = train(TrainConfig(data=tiny_dataset, model="feature", out=out, epochs=5,
+                                batch_size=2, tuples_per_config=8, max_minutes=1e-6,
+                                progress=False))  # fmt: skip
+    assert summary["stopped_by_budget"] and summary["epochs_done"] == 1
+    payload = read_payload(out)
+    assert payload["epoch"] == 1 and payload["history"][0]["steps"] == 1
