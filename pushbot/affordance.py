@@ -1,8 +1,8 @@
 """Push-affordance prediction for the planner: priors in, predicted outcomes of many pushes out.
 
 World-frame interface: a top-down object mask (the simulator's or perception's, centred on the
-table origin), pusher start/end points in the table frame, outcomes as (dx, dy) of the object
-reference point in table axes and dθ. The conversion to the model's crop frame happens here only.
+table origin), pusher start/end points in the table frame, outcomes as (dx, dy) of the mask
+centroid in table axes and dθ. The conversion to the model's crop frame happens here only.
 """
 
 from __future__ import annotations
@@ -81,6 +81,11 @@ class AffordancePredictor:
     """A loaded model with one object's priors; ``predict`` answers for any batch of pushes."""
 
     def __init__(self, loaded: LoadedModel, device: str | torch.device = "cpu") -> None:
+        if loaded.model.needs_properties:
+            raise InvalidInputError(
+                f"model {loaded.name!r} needs the object's true physical properties, which are "
+                "unknown for a new object; use a few-shot model such as 'anp'"
+            )
         self.loaded = loaded
         self.device = torch.device(device)
         self.loaded.model.to(self.device).eval()
@@ -103,7 +108,8 @@ class AffordancePredictor:
         prior_ends: np.ndarray,
         prior_outcomes: np.ndarray,
     ) -> None:
-        """The object's top-down mask and its prior pushes (table frame, outcomes in table axes)."""
+        """The object's top-down mask and its prior pushes (table frame; outcomes: centroid motion
+        in table axes and dθ)."""
         prior_outcomes = np.asarray(prior_outcomes, dtype=float)
         if prior_outcomes.ndim != 2 or prior_outcomes.shape[1] != 3 or len(prior_outcomes) < 1:
             raise InvalidInputError("priors need an (m, 3) array of (dx, dy, dθ), m >= 1")

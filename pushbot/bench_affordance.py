@@ -16,6 +16,7 @@ import torch
 
 from pushbot.affordance import AffordancePredictor, make_actions, representative_actions
 from pushbot.checkpoint import load_checkpoint, shipped_checkpoint
+from pushbot.representation import centroid_displacement, mask_centroid
 from sim_backend.geometry import perimeter_points, rasterize_polygon, transform_points
 from sim_backend.physics import DATASET_SETTINGS, PushWorld
 from sim_backend.properties import draw_configurations
@@ -42,8 +43,9 @@ def simulated_priors(shape_name: str, count: int, seed: int) -> dict[str, np.nda
     mask = rasterize_polygon(
         transform_points(shape.vertices, np.zeros(3)), METRES_PER_PIXEL, MASK_SIZE
     )
+    moved = centroid_displacement(np.asarray(outcomes), mask_centroid(mask, METRES_PER_PIXEL))
     return {"mask": mask, "starts": actions.starts, "ends": actions.ends,
-            "outcomes": np.asarray(outcomes), "vertices": shape.vertices}  # fmt: skip
+            "outcomes": moved, "vertices": shape.vertices}  # fmt: skip
 
 
 def run_bench(checkpoint: Path | None = None, repeats: int = 20, seed: int = 0) -> dict[str, Any]:

@@ -38,6 +38,7 @@ class PushModel(nn.Module):
 
     #: "nll" (Gaussian negative log-likelihood) or "mse" (the paper's loss for the baselines).
     loss = "nll"
+    needs_properties = False
 
     def __init__(self, representation: RepresentationConfig, backbone: str = "small") -> None:
         super().__init__()
@@ -149,6 +150,8 @@ class NaiveCNN(PushModel):
     """Baseline: mask + action maps + the 8 privileged properties -> ΔO, one push at a time."""
 
     loss = "mse"
+    #: The simulator's true properties are an input: unknown for a real object.
+    needs_properties = True
 
     def __init__(self, representation: RepresentationConfig, backbone: str = "small") -> None:
         super().__init__(representation, backbone)

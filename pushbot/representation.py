@@ -143,3 +143,17 @@ def action_maps(
     ds = torch.linalg.vector_norm(grid - starts[..., None, None, :], dim=-1)
     dt = torch.linalg.vector_norm(grid - ends[..., None, None, :], dim=-1)
     return torch.stack([torch.exp(-ds / c), dt / c], dim=-3)
+
+
+def centroid_displacement(delta_world: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """Outcomes of the reference point -> outcomes of a point ``offset`` away from it (world).
+
+    The models predict how the mask centroid moves (what perception measures); the simulator
+    reports the polygon's reference point. A point at ``offset`` moves by ``d + (R(dθ) - I) r``.
+    """
+    d = np.array(delta_world, dtype=np.float64, copy=True)
+    c, s = np.cos(d[..., 2]), np.sin(d[..., 2])
+    ox, oy = float(offset[0]), float(offset[1])
+    d[..., 0] += c * ox - s * oy - ox
+    d[..., 1] += s * ox + c * oy - oy
+    return d

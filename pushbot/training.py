@@ -188,10 +188,13 @@ def write_curves(history: list[dict[str, float]], out: Path) -> tuple[Path, Path
     return csv_path, png_path
 
 
-def _distributed() -> tuple[int, int]:
+def _distributed(device: torch.device) -> tuple[int, int]:
+    """(rank, world size); joins the torchrun process group (nccl on GPUs, gloo on CPUs)."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
-        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+        if device.type == "cuda":
+            torch.cuda.set_device(device)
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
     return (dist.get_rank(), world) if world > 1 else (0, 1)
 
 
@@ -208,14 +211,14 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     """Train and return a summary (epochs, final validation metrics, paths, seconds)."""
     if cfg.model not in TRAINABLE:
         raise InvalidInputError(f"unknown model {cfg.model!r}; trainable: {', '.join(TRAINABLE)}")
-    rank, world = _distributed()
+    device = torch.device(cfg.device or ("cuda" if torch.cuda.is_available() else "cpu"))
+    if device.type == "cuda" and int(os.environ.get("WORLD_SIZE", "1")) > 1:
+        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+    rank, world = _distributed(device)
     batch_size = cfg.resolved_batch_size()
     if batch_size % world:
         raise InvalidInputError(f"batch size {batch_size} is not divisible by {world} ranks")
     local = batch_size // world
-    device = torch.device(cfg.device or ("cuda" if torch.cuda.is_available() else "cpu"))
-    if device.type == "cuda" and world > 1:
-        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
     rep = RepresentationConfig(crop_px=cfg.crop_px)
     directories = cfg.data if isinstance(cfg.data, list) else [cfg.data]
     fit_shards = [s for d in directories for s in select_shards(d, "train", "fit")]
@@ -243,25 +246,27 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
         if not isinstance(stem, ResNet50Stem):
             raise InvalidInputError("--resnet50-weights needs --backbone resnet50 and a CNN model")
         load_resnet50_weights(stem, cfg.resnet50_weights)
+    if payload is not None:
+        model.load_state_dict(payload["state_dict"])
+    # On the device before the optimizer: Adagrad allocates its state when it is constructed.
+    model.to(device).train()
     optimizer = torch.optim.Adagrad(model.parameters(), lr=cfg.lr)
     scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=cfg.lr_decay)
     history: list[dict[str, float]] = []
     start_epoch = 1
     if payload is not None:
-        model.load_state_dict(payload["state_dict"])
         if "optimizer" in payload:
             optimizer.load_state_dict(payload["optimizer"])
             scheduler.load_state_dict(payload["scheduler"])
         history = list(payload.get("history", []))
         start_epoch = int(payload.get("epoch", 0)) + 1
-    model.to(device).train()
     net: torch.nn.Module = DistributedDataParallel(model) if world > 1 else model
     per_epoch = len(fit_shards) * cfg.tuples_per_config // batch_size
     if cfg.max_steps is not None:
         per_epoch = min(per_epoch, cfg.max_steps)
     started = time.monotonic()
     out_of_time = False
-    epoch = start_epoch - 1
+    epoch = done = start_epoch - 1
     for epoch in range(start_epoch, cfg.epochs + 1):
         stream = stream_tuples(fit_shards, rep, seed=cfg.seed * 100_003 + epoch,
                                tuples_per_config=cfg.tuples_per_config)  # fmt: skip
@@ -287,7 +292,9 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
                 out_of_time = True
                 break
         bar.close()
-        scheduler.step()
+        if not out_of_time:
+            scheduler.step()
+        done = epoch if not out_of_time else epoch - 1  # a cut epoch is redone on --resume
         train_loss = float(np.mean(losses)) if losses else float("nan")
         if world > 1:
             t = torch.tensor([train_loss], device=device)
@@ -298,12 +305,13 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
                        if val_shards else {"val_loss": float("nan"),
                                            "val_translation_mm": float("nan"),
                                            "val_rotation_deg": float("nan")})  # fmt: skip
-            history.append({"epoch": epoch, "steps": len(losses), "train_loss": train_loss,
+            history.append({"epoch": epoch, "complete": int(not out_of_time),
+                            "steps": len(losses), "train_loss": train_loss,
                             **metrics, "lr": optimizer.param_groups[0]["lr"],
                             "seconds": round(time.monotonic() - started, 1)})  # fmt: skip
             atomic_torch_save(
                 make_payload(
-                    cfg.model, model, norm, epoch=epoch, history=history,
+                    cfg.model, model, norm, epoch=done, history=history,
                     optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(),
                     training=_training_record(cfg, batch_size, world, len(fit_shards)),
                 ),
@@ -319,7 +327,7 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
             dist.barrier()
         if out_of_time:
             break
-    summary = {"model": cfg.model, "epochs_done": epoch, "out": str(cfg.out),
+    summary = {"model": cfg.model, "epochs_done": done, "out": str(cfg.out),
                "seconds": round(time.monotonic() - started, 1), "stopped_by_budget": out_of_time,
                "history": history[-1] if history else {}}  # fmt: skip
     if world > 1:

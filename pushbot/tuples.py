@@ -20,6 +20,7 @@ import pyarrow.parquet as pq
 from hardware.errors import DatasetError, InvalidInputError
 from pushbot.representation import (
     RepresentationConfig,
+    centroid_displacement,
     crop_mask,
     mask_centroid,
     rotate_vectors,
@@ -36,8 +37,8 @@ SPLITS = ("train", "test", "all")
 VALIDATION_FRACTION = 0.1
 _READ_COLUMNS = [
     "shape", "split", "config", "pusher_start_x", "pusher_start_y", "pusher_end_x",
-    "pusher_end_y", "pose_before_theta", "dx", "dy", "dtheta", "mass", "com_x", "com_y",
-    "inertia_ratio", "contact_friction", "surface_friction", "mask",
+    "pusher_end_y", "pose_before_x", "pose_before_y", "pose_before_theta", "dx", "dy", "dtheta",
+    "mass", "com_x", "com_y", "inertia_ratio", "contact_friction", "surface_friction", "mask",
 ]  # fmt: skip
 
 
@@ -45,9 +46,10 @@ _READ_COLUMNS = [
 class PushTuple:
     """Pushes on one object at one pose, crop frame (metres, radians).
 
-    ``outcomes`` (n, 3): dx, dy in the crop frame's axes, dθ. ``properties`` (8,): the privileged
-    vector of NaiveCNN (centroid offset in the mask (2), CoM (2), μ_s, μ_c, mass, log10 inertia
-    ratio). ``com`` is the centre of mass in the crop frame.
+    ``outcomes`` (n, 3): how the mask centroid moves, dx, dy in the crop frame's axes, and dθ.
+    ``properties`` (8,): the privileged vector of NaiveCNN (the polygon's reference point and the
+    CoM in the crop frame / half side (2 + 2), μ_s, μ_c, mass, log10 inertia ratio). ``com`` is
+    the centre of mass in the crop frame (m).
     """
 
     mask: np.ndarray
@@ -62,6 +64,7 @@ class PushTuple:
         """The same tuple seen in a crop frame turned by ``angle`` more (mask re-sampled)."""
         mask = crop_mask(self.mask, config.metres_per_pixel, np.zeros(2), angle, config)
         props = self.properties.copy()
+        props[0:2] = rotate_vectors(props[0:2], angle)
         props[2:4] = rotate_vectors(props[2:4], angle)
         return PushTuple(
             mask=mask,
@@ -136,22 +139,26 @@ def shard_tuples(
     yaw = float(cols["pose_before_theta"][0])
     starts = np.stack([cols["pusher_start_x"], cols["pusher_start_y"]], -1)
     ends = np.stack([cols["pusher_end_x"], cols["pusher_end_y"]], -1)
-    # Outcomes are stored in the object frame; the crop frame starts aligned with the image.
+    # Outcomes are stored in the object frame for the reference point; the models see the
+    # centroid's motion in the crop frame, which starts aligned with the image.
+    origin = np.array([cols["pose_before_x"][0], cols["pose_before_y"][0]])
     delta = np.stack([cols["dx"], cols["dy"], cols["dtheta"]], -1)
-    delta_world = rotate_vectors(delta, yaw)
+    delta_world = centroid_displacement(rotate_vectors(delta, yaw), centre - origin)
     c, s = math.cos(yaw), math.sin(yaw)
     com_obj = np.array([cols["com_x"][0], cols["com_y"][0]])
-    com_world = np.array([c * com_obj[0] - s * com_obj[1], s * com_obj[0] + c * com_obj[1]])
-    offset_px = centre / METRES_PER_PIXEL
+    com_world = origin + np.array(
+        [c * com_obj[0] - s * com_obj[1], s * com_obj[0] + c * com_obj[1]]
+    )
     out: list[PushTuple] = []
     for _ in range(count):
         angle = float(rng.uniform(-math.pi, math.pi)) if rotate else 0.0
         pick = rng.choice(len(delta), size=pushes, replace=False)
         com = to_crop_frame(com_world, centre, angle)
+        origin_crop = to_crop_frame(origin, centre, angle) / config.half_extent
         props = np.array(
             [
-                offset_px[0] / MASK_SIZE,
-                offset_px[1] / MASK_SIZE,
+                origin_crop[0],
+                origin_crop[1],
                 com[0] / config.half_extent,
                 com[1] / config.half_extent,
                 cols["surface_friction"][0],

@@ -85,3 +85,27 @@ def test_polygon_file_shapes_count_as_test_shapes(tmp_path: Path) -> None:
     assert report["shards"] == 1 and report["test_pushes"] == 3 * 18
     with pytest.raises(Exception, match="no train shards"):
         evaluate_prediction(data, [], ["knn"], split="train", progress=False)
+    # Labels are the motion of the material point under the mask centroid (the crop's origin),
+    # also for a polygon whose reference point is elsewhere.
+    import pyarrow.parquet as pq
+
+    from pushbot.representation import RepresentationConfig, mask_centroid, rotation
+    from pushbot.tuples import read_shard, select_shards, shard_tuples
+    from sim_backend.geometry import transform_points
+    from sim_backend.simpush import unpack_mask
+
+    _, _, shard = select_shards(data, "test")[0]
+    tup = shard_tuples(read_shard(shard), 1, np.random.default_rng(0), RepresentationConfig(),
+                       rotate=False)[0]  # fmt: skip
+    rows = pq.read_table(shard).to_pydict()
+    centre = mask_centroid(unpack_mask(rows["mask"][0]), 0.003)
+    moved = []
+    for i in range(len(rows["dx"])):
+        before, after = (np.array([rows[f"pose_{w}_{k}"][i] for k in ("x", "y", "theta")])
+                         for w in ("before", "after"))  # fmt: skip
+        local = rotation(-before[2]) @ (centre - before[:2])
+        moved.append(transform_points(local[None], after)[0] - centre)
+    moved = np.array(moved)
+    assert np.linalg.norm(centre) > 0.002, "the wedge's reference point is not its centroid"
+    for outcome in tup.outcomes:  # each is the motion of one of the shard's pushes
+        assert np.min(np.linalg.norm(moved - outcome[:2], axis=1)) < 1e-4

@@ -145,6 +145,7 @@ def test_a_time_budget_ends_training_with_a_checkpoint(tiny_dataset: Path, tmp_p
     summary = train(TrainConfig(data=tiny_dataset, model="feature", out=out, epochs=5,
                                 batch_size=2, tuples_per_config=8, max_minutes=1e-6,
                                 progress=False))  # fmt: skip
-    assert summary["stopped_by_budget"] and summary["epochs_done"] == 1
+    assert summary["stopped_by_budget"] and summary["epochs_done"] == 0
     payload = read_payload(out)
-    assert payload["epoch"] == 1 and payload["history"][0]["steps"] == 1
+    assert payload["epoch"] == 0, "a cut epoch is not counted, so --resume redoes it"
+    assert payload["history"][0]["steps"] == 1 and payload["history"][0]["complete"] == 0
