@@ -141,3 +141,12 @@ def load_checkpoint(path: Path | None = None, device: str | torch.device = "cpu"
         raise CheckpointError(f"{path}: weights do not match model {name!r} ({detail})") from err
     model.to(device).eval()
     return LoadedModel(name, model, norm, representation, payload)
+
+
+def export_checkpoint(source: Path, destination: Path) -> Path:
+    """Copy a checkpoint without its optimizer and scheduler state (what ships)."""
+    payload = read_payload(source)
+    payload.pop("optimizer", None)
+    payload.pop("scheduler", None)
+    atomic_torch_save(payload, destination)
+    return destination

@@ -158,10 +158,12 @@ def write_curves(history: list[dict[str, float]], out: Path) -> tuple[Path, Path
 
     csv_path = out.with_suffix(".curves.csv")
     png_path = out.with_suffix(".curves.png")
-    keys = list(history[0]) if history else ["epoch"]
+    keys: list[str] = []
+    for row in history:  # rows of older runs may lack newer columns
+        keys += [k for k in row if k not in keys]
     tmp = csv_path.with_name(f".{csv_path.name}.tmp")
     with open(tmp, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=keys)
+        writer = csv.DictWriter(fh, fieldnames=keys or ["epoch"], restval="")
         writer.writeheader()
         writer.writerows(history)
     os.replace(tmp, csv_path)

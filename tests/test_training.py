@@ -149,3 +149,15 @@ def test_a_time_budget_ends_training_with_a_checkpoint(tiny_dataset: Path, tmp_p
     payload = read_payload(out)
     assert payload["epoch"] == 0, "a cut epoch is not counted, so --resume redoes it"
     assert payload["history"][0]["steps"] == 1 and payload["history"][0]["complete"] == 0
+
+
+def test_curves_accept_rows_from_an_older_run(tmp_path: Path) -> None:
+    """A resumed run may add columns the first rows lack; the CSV keeps all of them."""
+    from pushbot.training import write_curves
+
+    base = {"train_loss": 1.0, "val_loss": 1.1, "val_translation_mm": 9.0, "val_rotation_deg": 8.0}
+    rows = [{"epoch": 1, **base}, {"epoch": 2, "complete": 1, **base}]
+    csv_path, png_path = write_curves(rows, tmp_path / "run.pt")
+    with open(csv_path) as fh:
+        got = list(csv.DictReader(fh))
+    assert [r["complete"] for r in got] == ["", "1"] and png_path.stat().st_size > 1000
