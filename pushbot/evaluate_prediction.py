@@ -70,13 +70,13 @@ class _Scores:
 
 
 def _unique_names(loaded: Sequence[tuple[Path, LoadedModel]]) -> list[str]:
-    """Model names; ``name:file`` when a model appears twice, ``#k`` when files share a name."""
+    """Model names; ``name (folder/file)`` for a model that appears more than once."""
     names = [m.name for _, m in loaded]
     out = [
-        n if names.count(n) == 1 else f"{n}:{p.stem}"
+        n if names.count(n) == 1 else f"{n} ({p.parent.name}/{p.name})"
         for n, (p, _) in zip(names, loaded, strict=True)
     ]
-    return [n if out.count(n) == 1 else f"{n}#{i + 1}" for i, n in enumerate(out)]
+    return [n if out.count(n) == 1 else f"{n} #{i + 1}" for i, n in enumerate(out)]
 
 
 def evaluate_prediction(
