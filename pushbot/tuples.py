@@ -110,7 +110,9 @@ def select_shards(directory: Path, split: str, part: str = "all") -> list[tuple[
         chosen.append((entry["shape"], int(entry["config"]), Path(directory) / entry["file"]))
     chosen.sort(key=lambda t: (t[0], t[1]))
     if not chosen:
-        raise DatasetError(f"{directory}: no {split} shards ({part}) in this dataset")
+        which = {"fit": " outside the validation hold-out", "validation": " held out for "
+                 "validation", "all": ""}[part]  # fmt: skip
+        raise DatasetError(f"{directory}: no {split}-split shards{which} in this dataset")
     return chosen
 
 

@@ -83,7 +83,7 @@ def test_polygon_file_shapes_count_as_test_shapes(tmp_path: Path) -> None:
     report = evaluate_prediction(data, [], ["knn", "prior_mean"], split="test",
                                  tuples_per_config=3, progress=False)  # fmt: skip
     assert report["shards"] == 1 and report["test_pushes"] == 3 * 18
-    with pytest.raises(Exception, match="no train shards"):
+    with pytest.raises(Exception, match="no train-split shards"):
         evaluate_prediction(data, [], ["knn"], split="train", progress=False)
     # Labels are the motion of the material point under the mask centroid (the crop's origin),
     # also for a polygon whose reference point is elsewhere.
