@@ -17,7 +17,7 @@ import torch
 from hardware.errors import InvalidInputError
 from pushbot.checkpoint import LoadedModel, load_checkpoint
 from pushbot.representation import crop_mask, mask_centroid, to_crop_frame
-from sim_backend.geometry import perimeter_points, pusher_path, transform_points
+from sim_backend.geometry import perimeter_points, pusher_path
 from sim_backend.physics import DATASET_SETTINGS, SimSettings
 
 REPRESENTATIVE_POINTS = 100
@@ -65,16 +65,6 @@ def representative_actions(
     k = len(angles_deg)
     angles = np.tile(np.radians(np.asarray(angles_deg, dtype=float)), points)
     return make_actions(np.repeat(contacts, k, 0), np.repeat(normals, k, 0), angles, length)
-
-
-def outcome_to_world(delta_object: np.ndarray, theta: float) -> np.ndarray:
-    """Object-frame (dx, dy, dθ) to table axes at object yaw ``theta``."""
-    c, s = np.cos(theta), np.sin(theta)
-    d = np.asarray(delta_object, dtype=float)
-    out = d.copy()
-    out[..., 0] = c * d[..., 0] - s * d[..., 1]
-    out[..., 1] = s * d[..., 0] + c * d[..., 1]
-    return out
 
 
 class AffordancePredictor:
@@ -156,8 +146,3 @@ class AffordancePredictor:
             else np.full_like(mean_w, np.nan)
         )
         return mean_w, std_w
-
-
-def polygon_world(vertices: np.ndarray, pose: Sequence[float]) -> np.ndarray:
-    """Object-frame polygon placed at a planar pose."""
-    return transform_points(vertices, np.asarray(pose, dtype=float))

@@ -84,8 +84,8 @@ def make_payload(
     normalisation: Normalisation,
     **extra: Any,
 ) -> dict[str, Any]:
-    state = model.module.state_dict() if hasattr(model, "module") else model.state_dict()
-    base = model.module if hasattr(model, "module") else model
+    base = getattr(model, "module", model)  # unwrap DistributedDataParallel
+    state = base.state_dict()
     return {
         "format": FORMAT,
         "version": VERSION,

@@ -32,7 +32,7 @@ from pushbot.checkpoint import (
     make_payload,
     read_payload,
 )
-from pushbot.models import TRAINABLE, Batch, PushModel
+from pushbot.models import TRAINABLE, Batch, Prediction, PushModel
 from pushbot.networks import ResNet50Stem, load_resnet50_weights
 from pushbot.representation import RepresentationConfig
 from pushbot.tuples import (
@@ -80,7 +80,14 @@ def to_torch(arrays: dict[str, np.ndarray], norm: Normalisation, device: torch.d
 def compute_loss(
     model: PushModel, name: str, batch: Batch, priors: int, half_extent: float
 ) -> torch.Tensor:
-    mean, std, aux = model(batch, priors=priors)
+    return prediction_loss(model(batch, priors=priors), name, batch, priors, half_extent)
+
+
+def prediction_loss(
+    prediction: Prediction, name: str, batch: Batch, priors: int, half_extent: float
+) -> torch.Tensor:
+    """The model's training loss for a prediction already made on ``batch``."""
+    mean, std, aux = prediction
     target = batch["outcomes"][:, priors:]
     if TRAINABLE[name].build.loss == "nll":
         assert std is not None
@@ -131,8 +138,9 @@ def validate(
     stream = stream_tuples(shards, rep, seed=12345, tuples_per_config=VALIDATION_TUPLES_PER_CONFIG)
     for chunk in batches(stream, batch_size):
         batch = to_torch(collate(chunk), norm, device)
-        losses.append(float(compute_loss(model, name, batch, PRIORS, rep.half_extent)))
-        mean, _, _ = model(batch, priors=PRIORS)
+        prediction = model(batch, priors=PRIORS)
+        losses.append(float(prediction_loss(prediction, name, batch, PRIORS, rep.half_extent)))
+        mean = prediction[0]
         scale = norm.scale(device)
         err = (mean - batch["outcomes"][:, PRIORS:]) * scale
         t_err.append(torch.linalg.vector_norm(err[..., :2], dim=-1).flatten().cpu())
