@@ -29,3 +29,43 @@ class SimulationError(PushbotError):
 
 class CheckpointError(PushbotError):
     """A model checkpoint or weight file is corrupt, of another version or for another model."""
+
+
+class DependencyError(PushbotError):
+    """An optional package (a hardware SDK extra) is not installed."""
+
+
+class SafetyError(PushbotError):
+    """The safety layer refused a command before anything moved; the message gives the reason."""
+
+
+class DeviceError(PushbotError):
+    """A device reported a failure; `code` is the device's own error code where it gave one."""
+
+    def __init__(self, message: str, code: int | None = None) -> None:
+        super().__init__(message if code is None else f"{message} (device code {code})")
+        self.code = code
+
+
+class NotConnectedError(DeviceError):
+    """A device was used before `connect()` or after `disconnect()`."""
+
+
+class CameraError(DeviceError):
+    """The depth camera is missing, failed or delivered an unusable frame."""
+
+
+class CameraTimeoutError(CameraError):
+    """No frame arrived within the timeout."""
+
+
+class PusherError(DeviceError):
+    """The arm reported an error or refused a command; clear it with `clear_error()`."""
+
+
+class MotionStoppedError(PusherError):
+    """A motion was halted by `stop()` before it completed."""
+
+
+class EmergencyStopError(PusherError):
+    """The emergency-stop latch is set: all motion is refused until it is cleared."""

@@ -126,9 +126,10 @@ def _parser() -> argparse.ArgumentParser:
     bsim.add_argument("--json", action="store_true")
     bsim.set_defaults(run=_bench_sim)
 
-    from pushbot import cli_model
+    from pushbot import cli_hw, cli_model
 
     cli_model.register(groups, bench_cmds, _Formatter)
+    cli_hw.register(groups, _Formatter)
     return top
 
 

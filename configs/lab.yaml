@@ -1,0 +1,35 @@
+# The lab rig of the paper (§5.4): an xArm 5 Lite holding a pusher, a RealSense on its distal end.
+# Edit `pusher.ip`, `camera.serial`, the workspace and the table height for your cell; the
+# hand-eye calibration (`pushbot calib handeye`) replaces camera.T_mount_camera.
+# Units: metres, m/s, degrees where the key says _deg.
+camera:
+  type: realsense
+  serial: ""            # empty: the only RealSense connected
+  width: 640
+  height: 480
+  fps: 30
+  timeout_s: 1.0
+  mount: arm
+  T_mount_camera:
+    xyz: [0.07, 0.0, -0.10]
+    rpy_deg: [0.0, 0.0, 90.0]
+
+pusher:
+  type: xarm
+  ip: 192.168.1.185
+  home:
+    xyz: [0.30, 0.0, 0.25]
+    yaw_deg: 0.0
+  travel_speed: 0.05
+  tool_length: 0.12
+  acceleration: 0.5
+  motion_timeout_s: 30.0
+  controller_limits: true   # also set the controller's reduced-mode boundary and speed cap
+
+safety:
+  workspace_min: [0.15, -0.30, 0.0]
+  workspace_max: [0.65, 0.30, 0.40]
+  table_z: 0.0
+  table_clearance: 0.008
+  max_speed: 0.10
+  max_push_length: 0.10

@@ -1,0 +1,46 @@
+# The simulated rig: a pybullet xArm-like arm with a pusher, an eye-in-hand RGB-D camera with
+# RealSense D435-like intrinsics, and one object on the table. Base frame = table frame here,
+# with the table surface at z = 0. Units: metres, m/s, degrees where the key says _deg.
+camera:
+  type: sim
+  width: 640
+  height: 480
+  fps: 30
+  fx: 615.0
+  fy: 615.0
+  mount: arm            # eye in hand: T_mount_camera is the camera's pose in the tool frame
+  T_mount_camera:
+    xyz: [0.07, 0.0, -0.10]   # 7 cm beside the pusher, 10 cm up its axis
+    rpy_deg: [0.0, 0.0, 90.0]
+  depth_noise_at_1m: 0.001    # ~D435 at 640x480: 1 mm at 1 m, growing with depth squared
+  dropout: 0.005
+  faults:
+    timeout_after_frames: null
+    drop_every: null
+
+pusher:
+  type: sim
+  home:
+    xyz: [0.30, 0.0, 0.25]
+    yaw_deg: 0.0
+  travel_speed: 0.05
+  tool_length: 0.12
+  faults:
+    error_at_push: null
+    error_code: 31
+    estop_at_push: null
+
+safety:
+  workspace_min: [0.15, -0.30, 0.0]
+  workspace_max: [0.65, 0.30, 0.40]
+  table_z: 0.0
+  table_clearance: 0.008      # the pusher tip's centre never goes below 8 mm above the table
+  max_speed: 0.10
+  max_push_length: 0.10
+
+scene:
+  shape: rect_10x8
+  pose: [0.42, 0.0, 0.0]      # x, y (m), yaw (deg) on the table
+  mass: 0.2
+  surface_friction: 0.5
+  contact_friction: 0.5

@@ -1,0 +1,202 @@
+"""The two device interfaces (depth source, pusher) and the behaviour every pusher shares."""
+
+from __future__ import annotations
+
+import threading
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+
+import numpy as np
+
+from hardware.errors import (
+    EmergencyStopError,
+    MotionStoppedError,
+    NotConnectedError,
+)
+from hardware.types import Frame, PushCommand, PushResult, ToolPose
+
+#: Returns T_base_camera at the moment it is called (e.g. tool pose x hand-eye), or None.
+PoseProvider = Callable[[], "np.ndarray | None"]
+
+
+class DepthSource(ABC):
+    """An RGB-D camera: colour, depth in metres aligned to colour, intrinsics, pose, time."""
+
+    name = "camera"
+
+    @abstractmethod
+    def connect(self) -> None: ...
+
+    @abstractmethod
+    def disconnect(self) -> None: ...
+
+    @property
+    @abstractmethod
+    def is_connected(self) -> bool: ...
+
+    @abstractmethod
+    def read(self, timeout: float = 1.0) -> Frame:
+        """Block until the next new frame arrives; CameraTimeoutError after `timeout` s."""
+
+    @abstractmethod
+    def read_latest(self, timeout: float = 1.0) -> Frame:
+        """The most recent frame, waiting at most `timeout` s when none has arrived yet."""
+
+    def require_connected(self) -> None:
+        if not self.is_connected:
+            raise NotConnectedError(f"{self.name} is not connected; call connect() first")
+
+    def __enter__(self) -> DepthSource:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.disconnect()
+
+
+class Pusher(ABC):
+    """An arm holding a pusher: poses of the pusher tip in the base frame, SI units."""
+
+    name = "pusher"
+
+    @abstractmethod
+    def connect(self) -> None: ...
+
+    @abstractmethod
+    def disconnect(self) -> None: ...
+
+    @property
+    @abstractmethod
+    def is_connected(self) -> bool: ...
+
+    @property
+    @abstractmethod
+    def home_pose(self) -> ToolPose: ...
+
+    @property
+    @abstractmethod
+    def travel_speed(self) -> float:
+        """Speed of free motions (m/s)."""
+
+    @abstractmethod
+    def tool_pose(self) -> ToolPose: ...
+
+    @abstractmethod
+    def move_to(self, pose: ToolPose, speed: float) -> None:
+        """A straight Cartesian move of the tip to `pose` at `speed` m/s; returns when there."""
+
+    @abstractmethod
+    def push(self, command: PushCommand) -> PushResult:
+        """The push primitive: approach, descend, straight push, retreat."""
+
+    def home(self) -> None:
+        """Move to the configured home pose at travel speed."""
+        self.move_to(self.home_pose, self.travel_speed)
+
+    @abstractmethod
+    def stop(self) -> None:
+        """Halt the current motion at once (it raises MotionStoppedError); motion stays allowed."""
+
+    @abstractmethod
+    def emergency_stop(self) -> None:
+        """Halt at once and latch: every motion is refused until `clear_emergency_stop()`."""
+
+    @abstractmethod
+    def clear_emergency_stop(self) -> None: ...
+
+    @property
+    @abstractmethod
+    def estopped(self) -> bool: ...
+
+    @abstractmethod
+    def clear_error(self) -> None:
+        """Clear the device's error state after a fault and make it ready to move again."""
+
+    def __enter__(self) -> Pusher:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.disconnect()
+
+
+class PusherDriver(Pusher):
+    """A device driver: the latch, the stop flag and the push primitive built from linear moves.
+
+    Subclasses implement `_move_linear` (blocking; it should return early when `_halt` is called
+    from another thread), `_halt`, `_halt_emergency`, `_release_emergency` and `_clear_error`.
+    """
+
+    def __init__(self) -> None:
+        self._estop = threading.Event()
+        self._stopped = threading.Event()
+        #: Pushes started since connect; the primitive's current motion ("approach", "push", ...).
+        self.push_count = 0
+        self.phase: str | None = None
+
+    @property
+    def estopped(self) -> bool:
+        return self._estop.is_set()
+
+    def move_to(self, pose: ToolPose, speed: float) -> None:
+        self._require_motion_allowed()
+        self._stopped.clear()
+        self._move_linear(pose, speed)
+        self._raise_if_interrupted()
+
+    def push(self, command: PushCommand) -> PushResult:
+        self._require_motion_allowed()
+        self.push_count += 1
+        before = self.tool_pose()
+        try:
+            for phase, target, speed in command.segments():
+                self.phase = phase
+                self.move_to(target, speed)
+        finally:
+            self.phase = None
+        return PushResult(command, before, self.tool_pose())
+
+    def stop(self) -> None:
+        self._stopped.set()
+        self._halt()
+
+    def emergency_stop(self) -> None:
+        self._estop.set()
+        self._stopped.set()
+        self._halt_emergency()
+
+    def clear_emergency_stop(self) -> None:
+        self._release_emergency()
+        self._estop.clear()
+
+    def clear_error(self) -> None:
+        self._clear_error()
+
+    def _require_motion_allowed(self) -> None:
+        if not self.is_connected:
+            raise NotConnectedError(f"{self.name} is not connected; call connect() first")
+        if self._estop.is_set():
+            raise EmergencyStopError(
+                f"{self.name}: emergency stop is latched; clear it before moving"
+            )
+
+    def _raise_if_interrupted(self) -> None:
+        if self._estop.is_set():
+            raise EmergencyStopError(f"{self.name}: emergency stop pressed during the motion")
+        if self._stopped.is_set():
+            raise MotionStoppedError(f"{self.name}: motion stopped before it completed")
+
+    @abstractmethod
+    def _move_linear(self, pose: ToolPose, speed: float) -> None: ...
+
+    @abstractmethod
+    def _halt(self) -> None: ...
+
+    @abstractmethod
+    def _halt_emergency(self) -> None: ...
+
+    @abstractmethod
+    def _release_emergency(self) -> None: ...
+
+    @abstractmethod
+    def _clear_error(self) -> None: ...

@@ -1,0 +1,105 @@
+"""Build a rig (camera + safety-wrapped pusher) from a config; the only place drivers are made.
+
+Every pusher leaves here wrapped in `SafePusher`, so nothing that moves goes around the limits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from hardware.config import (
+    RealSenseConfig,
+    RigConfig,
+    SimCameraConfig,
+    SimPusherConfig,
+    XArmConfig,
+    load_rig_config,
+)
+from hardware.interfaces import DepthSource, Pusher, PusherDriver
+from hardware.safety import SafePusher
+
+
+@dataclass
+class Rig:
+    """The devices of one rig. `scene` is the pybullet world when the rig is simulated."""
+
+    config: RigConfig
+    camera: DepthSource
+    pusher: SafePusher
+    scene: object | None = None
+
+    def connect(self) -> None:
+        self.pusher.connect()
+        try:
+            self.camera.connect()
+        except BaseException:
+            self.pusher.disconnect()
+            raise
+
+    def disconnect(self) -> None:
+        try:
+            self.camera.disconnect()
+        finally:
+            self.pusher.disconnect()
+            if self.scene is not None:
+                self.scene.close()
+
+    def __enter__(self) -> Rig:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.disconnect()
+
+
+def build_rig(config: RigConfig | Path | str) -> Rig:
+    """Instantiate the configured drivers (nothing connects yet)."""
+    if not isinstance(config, RigConfig):
+        config = load_rig_config(Path(config))
+    scene = None
+    driver: PusherDriver
+    if isinstance(config.pusher, SimPusherConfig):
+        from sim_backend.physics import DATASET_SETTINGS
+        from sim_backend.sim_arm import SimArmPusher
+        from sim_backend.sim_scene import SimScene
+
+        settings = replace(DATASET_SETTINGS, pusher_radius=config.pusher.tip_radius)
+        scene = SimScene(config.scene, settings)
+        driver = SimArmPusher(scene, config.pusher)
+    elif isinstance(config.pusher, XArmConfig):
+        from hardware.xarm import XArmPusher
+
+        driver = XArmPusher(config.pusher, config.safety)
+    else:  # pragma: no cover - load_rig_config admits only the registered types
+        raise TypeError(config.pusher)
+    pusher = SafePusher(driver, config.safety)
+    provider = camera_pose_provider(config, pusher)
+    camera: DepthSource
+    if isinstance(config.camera, SimCameraConfig):
+        from sim_backend.sim_camera import SimDepthCamera
+
+        camera = SimDepthCamera(scene, config.camera, provider)
+    elif isinstance(config.camera, RealSenseConfig):
+        from hardware.realsense import RealSenseCamera
+
+        camera = RealSenseCamera(config.camera, provider)
+    else:  # pragma: no cover
+        raise TypeError(config.camera)
+    return Rig(config, camera, pusher, scene)
+
+
+def camera_pose_provider(config: RigConfig, pusher: Pusher):
+    """T_base_camera at capture: tool pose x T_tool_camera on the arm, or the fixed pose."""
+    T_mount_camera = config.camera.T_mount_camera.matrix()
+    if config.camera.mount == "fixed":
+        return lambda: T_mount_camera.copy()
+
+    def on_arm() -> np.ndarray | None:
+        if not pusher.is_connected:
+            return None
+        return pusher.tool_pose().matrix() @ T_mount_camera
+
+    return on_arm

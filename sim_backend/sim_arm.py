@@ -1,0 +1,217 @@
+"""A simulated xArm-like pusher: a URDF arm with IK whose tip pushes the object in `SimScene`.
+
+pybullet ships an xArm 6 URDF (no xArm 5); the tool is held pointing down (roll 180°, pitch 0°)
+as an xArm 5 must be, so only x, y, z and yaw are free. Each control step solves IK for the tip's
+next point on the straight line, sets the joints, and drags the pusher sphere to the tip given by
+forward kinematics: a target the arm cannot reach fails with the reach error, as a real arm would.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+import pybullet_data
+
+from hardware.config import SimPusherConfig
+from hardware.errors import PusherError
+from hardware.interfaces import PusherDriver
+from hardware.types import ToolPose, require_pointing_down
+from sim_backend.bullet import p
+from sim_backend.physics import PUSHER_MAX_FORCE, wrap_angle
+from sim_backend.sim_scene import SimScene
+
+ARM_URDF = "xarm/xarm6_robot.urdf"
+FLANGE_LINK = 6
+#: Controller error codes the stand-in reports (the xArm's own numbering).
+CODE_UNREACHABLE = 40  # the controller's "no IK solution" error
+
+
+class SimArmPusher(PusherDriver):
+    """The xArm stand-in; also the simulated camera's mount (`tool_pose`)."""
+
+    name = "sim arm"
+
+    def __init__(self, scene: SimScene, config: SimPusherConfig) -> None:
+        super().__init__()
+        self.scene = scene
+        self.config = config
+        self._connected = False
+        self._error_code: int | None = None
+        self._pose = config.home.pose()
+        self._halt_now = threading.Event()
+        c = scene.client
+        with scene.lock:
+            self.arm = p.loadURDF(
+                f"{pybullet_data.getDataPath()}/{ARM_URDF}", useFixedBase=True, physicsClientId=c
+            )
+            self.joints = [
+                j
+                for j in range(p.getNumJoints(self.arm, physicsClientId=c))
+                if p.getJointInfo(self.arm, j, physicsClientId=c)[2] != p.JOINT_FIXED
+            ]
+            for link in range(-1, p.getNumJoints(self.arm, physicsClientId=c)):
+                p.setCollisionFilterGroupMask(self.arm, link, 0, 0, physicsClientId=c)
+            info = [p.getJointInfo(self.arm, j, physicsClientId=c) for j in self.joints]
+            self._lower = [i[8] for i in info]
+            self._upper = [i[9] for i in info]
+            pusher = scene.world.pusher
+            p.changeDynamics(pusher, -1, linearDamping=0.0, physicsClientId=c)
+        self._drive: int | None = None
+
+    # -- connection --
+    def connect(self) -> None:
+        """Bring the arm up at its home pose (the stand-in starts there)."""
+        if self._connected:
+            return
+        self._set_tip(self.config.home.pose(), tolerance=self.config.ik_tolerance)
+        c = self.scene.client
+        with self.scene.lock:
+            tip = self._fk_tip()
+            pusher = self.scene.world.pusher
+            p.resetBasePositionAndOrientation(pusher, tip.tolist(), [0, 0, 0, 1], physicsClientId=c)
+            self._drive = p.createConstraint(
+                pusher, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0], tip.tolist(),
+                physicsClientId=c,
+            )  # fmt: skip
+            p.changeConstraint(
+                self._drive, tip.tolist(), maxForce=PUSHER_MAX_FORCE, physicsClientId=c
+            )
+        self._connected = True
+        self.push_count = 0
+
+    def disconnect(self) -> None:
+        if self._drive is not None and self.scene.client >= 0:
+            with self.scene.lock:
+                p.removeConstraint(self._drive, physicsClientId=self.scene.client)
+        self._drive = None
+        self._connected = False
+
+    @property
+    def is_connected(self) -> bool:
+        return self._connected
+
+    @property
+    def home_pose(self) -> ToolPose:
+        return self.config.home.pose()
+
+    @property
+    def travel_speed(self) -> float:
+        return self.config.travel_speed
+
+    def tool_pose(self) -> ToolPose:
+        return self._pose
+
+    @property
+    def error_code(self) -> int | None:
+        """The arm's error code while it is in error state."""
+        return self._error_code
+
+    # -- motion --
+    def _move_linear(self, pose: ToolPose, speed: float) -> None:
+        if self._error_code is not None:
+            raise PusherError(
+                f"{self.name} is in error state; clear_error() first", self._error_code
+            )
+        require_pointing_down(pose)
+        self._check_reachable(pose)
+        self._halt_now.clear()
+        start, target = self._pose, pose
+        distance = float(np.linalg.norm(target.position - start.position))
+        turn = wrap_angle(target.yaw - start.yaw)
+        duration = max(distance / speed, abs(turn) / 1.0)  # yaw at most 1 rad/s
+        steps = max(1, math.ceil(duration / self.scene.time_step))
+        faults = self.config.faults
+        for k in range(1, steps + 1):
+            if self._halt_now.is_set():
+                return
+            f = k / steps
+            position = start.position + f * (target.position - start.position)
+            self._set_tip(
+                ToolPose.pointing_down(*position, yaw=start.yaw + f * turn),
+                tolerance=self.config.ik_tolerance,
+            )
+            self.scene.step()
+            if self.phase == "push" and f >= 0.5:
+                if self.push_count == faults.estop_at_push:
+                    self.emergency_stop()
+                    return
+                if self.push_count == faults.error_at_push:
+                    self._error_code = faults.error_code
+                    raise PusherError(
+                        f"{self.name}: injected arm error mid-push", faults.error_code
+                    )
+
+    def _check_reachable(self, pose: ToolPose) -> None:
+        """Refuse a target the arm cannot reach before moving (the joints are restored)."""
+        with self.scene.lock:
+            saved, current = self.joint_positions(), self._pose
+            try:
+                self._set_tip(pose, tolerance=self.config.ik_tolerance, drive=False)
+            finally:
+                for joint, angle in zip(self.joints, saved, strict=True):
+                    p.resetJointState(self.arm, joint, angle, physicsClientId=self.scene.client)
+                self._pose = current
+
+    def _set_tip(self, pose: ToolPose, tolerance: float, drive: bool = True) -> None:
+        """Solve IK for the tip at `pose`, set the joints and the pusher sphere's target."""
+        c = self.scene.client
+        orientation = p.getQuaternionFromEuler([pose.roll, pose.pitch, pose.yaw])
+        flange = pose.position - pose.matrix()[:3, 2] * self.config.tool_length
+        with self.scene.lock:
+            for _ in range(10):
+                q = p.calculateInverseKinematics(
+                    self.arm, FLANGE_LINK, flange.tolist(), orientation,
+                    maxNumIterations=100, residualThreshold=1e-8, physicsClientId=c,
+                )  # fmt: skip
+                for joint, angle in zip(self.joints, q, strict=True):
+                    p.resetJointState(self.arm, joint, angle, physicsClientId=c)
+                tip = self._fk_tip()
+                error = float(np.linalg.norm(tip - pose.position))
+                if error < 1e-5:
+                    break
+            limits = zip(q, self._lower, self._upper, strict=True)
+            outside = [i + 1 for i, (a, lo, hi) in enumerate(limits) if not lo <= a <= hi]
+            if error > tolerance or outside:
+                self._error_code = CODE_UNREACHABLE
+                why = f"joint {outside[0]} beyond its limit" if outside else (
+                    f"IK leaves the tip {error * 1000:.1f} mm away"
+                )  # fmt: skip
+                raise PusherError(
+                    f"{self.name}: target {np.round(pose.position, 4).tolist()} m is out of reach "
+                    f"({why})",
+                    CODE_UNREACHABLE,
+                )
+            if drive and self._drive is not None:
+                p.changeConstraint(
+                    self._drive, tip.tolist(), maxForce=PUSHER_MAX_FORCE, physicsClientId=c
+                )
+        self._pose = pose
+
+    def _fk_tip(self) -> np.ndarray:
+        state = p.getLinkState(
+            self.arm, FLANGE_LINK, computeForwardKinematics=1, physicsClientId=self.scene.client
+        )
+        rotation = np.array(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        return np.array(state[4]) + rotation[:, 2] * self.config.tool_length
+
+    def joint_positions(self) -> list[float]:
+        with self.scene.lock:
+            return [
+                p.getJointState(self.arm, j, physicsClientId=self.scene.client)[0]
+                for j in self.joints
+            ]
+
+    # -- halting and recovery --
+    def _halt(self) -> None:
+        self._halt_now.set()
+
+    def _halt_emergency(self) -> None:
+        self._halt_now.set()
+
+    def _release_emergency(self) -> None:
+        """An xArm needs its error cleared and motion re-enabled after an e-stop, too."""
+
+    def _clear_error(self) -> None:
+        self._error_code = None

@@ -1,0 +1,132 @@
+"""A simulated RGB-D camera: pybullet renders colour and depth through a pinhole model.
+
+Mounted on the simulated arm (eye in hand: its pose follows the tool) or fixed. Depth gets the
+stereo error model of a RealSense (std growing with the square of the depth) and random dropout;
+the faults of the config (a hang, dropped frames) are injected here.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from hardware.config import SimCameraConfig
+from hardware.errors import CameraTimeoutError
+from hardware.interfaces import DepthSource, PoseProvider
+from hardware.types import Frame, Intrinsics
+from sim_backend.bullet import p
+from sim_backend.sim_scene import SimScene
+
+#: OpenGL's camera looks down its -z with y up; the optical frame looks down +z with y down.
+GL_FROM_OPTICAL = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+def projection_matrix(k: Intrinsics, near: float, far: float) -> np.ndarray:
+    """The OpenGL projection of the pinhole `k` (pixel centres at integer coordinates)."""
+    w, h = k.width, k.height
+    return np.array(
+        [
+            [2 * k.fx / w, 0.0, 1 - 2 * (k.cx + 0.5) / w, 0.0],
+            [0.0, 2 * k.fy / h, 2 * (k.cy + 0.5) / h - 1, 0.0],
+            [0.0, 0.0, -(far + near) / (far - near), -2 * far * near / (far - near)],
+            [0.0, 0.0, -1.0, 0.0],
+        ]
+    )
+
+
+def linear_depth(buffer: np.ndarray, near: float, far: float) -> np.ndarray:
+    """Metric depth along the optical axis from an OpenGL depth buffer in [0, 1]."""
+    return (far * near / (far - (far - near) * buffer)).astype(np.float32)
+
+
+class SimDepthCamera(DepthSource):
+    """The RealSense stand-in; `pose_provider` gives T_base_camera (e.g. the arm's tool x mount)."""
+
+    name = "sim camera"
+
+    def __init__(
+        self, scene: SimScene, config: SimCameraConfig, pose_provider: PoseProvider
+    ) -> None:
+        self.scene = scene
+        self.config = config
+        self.pose_provider = pose_provider
+        self.intrinsics = Intrinsics(
+            width=config.width,
+            height=config.height,
+            fx=config.fx,
+            fy=config.fy,
+            cx=(config.width - 1) / 2 if config.cx is None else config.cx,
+            cy=(config.height - 1) / 2 if config.cy is None else config.cy,
+        )
+        self._projection = projection_matrix(self.intrinsics, config.near, config.far)
+        self._connected = False
+        self._frame_number = 0
+        self._delivered = 0
+
+    def connect(self) -> None:
+        self._connected = True
+        self._delivered = 0
+
+    def disconnect(self) -> None:
+        self._connected = False
+
+    @property
+    def is_connected(self) -> bool:
+        return self._connected
+
+    def read(self, timeout: float = 1.0) -> Frame:
+        self.require_connected()
+        faults = self.config.faults
+        if (
+            faults.timeout_after_frames is not None
+            and self._delivered >= faults.timeout_after_frames
+        ):
+            time.sleep(timeout)
+            raise CameraTimeoutError(f"{self.name}: no frame within {timeout} s (injected hang)")
+        self._frame_number += 1
+        if faults.drop_every and self._frame_number % faults.drop_every == 0:
+            self._frame_number += 1  # the dropped frame's number is skipped, as on a real stream
+        self._delivered += 1
+        return self.render(self._frame_number)
+
+    def read_latest(self, timeout: float = 1.0) -> Frame:
+        """A rendered camera always has a fresh frame: the same as `read`."""
+        return self.read(timeout)
+
+    def render(self, frame_number: int = 0) -> Frame:
+        """Render the scene now from the camera's current pose."""
+        T_base_camera = self.pose_provider()
+        if T_base_camera is None:
+            raise CameraTimeoutError(f"{self.name}: its mount reports no pose")
+        k, cfg = self.intrinsics, self.config
+        view = np.linalg.inv(T_base_camera @ GL_FROM_OPTICAL)
+        with self.scene.lock:
+            _, _, rgba, depth_buffer, _ = p.getCameraImage(
+                k.width,
+                k.height,
+                viewMatrix=view.T.flatten().tolist(),
+                projectionMatrix=self._projection.T.flatten().tolist(),
+                renderer=p.ER_TINY_RENDERER,
+                flags=p.ER_NO_SEGMENTATION_MASK,
+                physicsClientId=self.scene.client,
+            )
+            stamp = self.scene.time
+        colour = np.asarray(rgba, dtype=np.uint8).reshape(k.height, k.width, 4)[:, :, :3].copy()
+        buffer = np.asarray(depth_buffer, dtype=np.float64).reshape(k.height, k.width)
+        depth = linear_depth(buffer, cfg.near, cfg.far)
+        depth[buffer >= 1.0 - 1e-7] = 0.0  # nothing within the far plane: no return
+        rng = np.random.default_rng([cfg.seed, frame_number])
+        if cfg.depth_noise_at_1m > 0:
+            noise = rng.standard_normal(depth.shape).astype(np.float32)
+            depth = np.where(depth > 0, depth + cfg.depth_noise_at_1m * depth**2 * noise, 0.0)
+        if cfg.dropout > 0:
+            depth[rng.random(depth.shape) < cfg.dropout] = 0.0
+        return Frame(
+            colour=colour,
+            depth=depth.astype(np.float32),
+            intrinsics=k,
+            timestamp=stamp,
+            frame_number=frame_number,
+            T_base_camera=T_base_camera.copy(),
+        )

@@ -1,0 +1,76 @@
+"""The simulated rig's world: a table, one object and an xArm-like arm in one pybullet client.
+
+The world frame is the robot's base frame with the table surface at z = 0. The push physics are
+the dataset's (`PushWorld`): the object, its support spheres and the spherical pusher tip. The
+arm is kinematic (IK + reset joint states) and collides with nothing; its tip drives the pusher
+sphere through a constraint, so the tip's contact carries the solver's friction.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+
+from hardware.config import SceneConfig
+from hardware.errors import ConfigError, InvalidInputError
+from sim_backend.bullet import p
+from sim_backend.physics import DATASET_SETTINGS, PushWorld, SimSettings
+from sim_backend.properties import ObjectProperties
+from sim_backend.shapes import get_shape
+
+TABLE_RGBA = (0.55, 0.5, 0.45, 1.0)
+
+
+class SimScene:
+    """One pybullet world shared by the simulated camera and pusher; calls hold `lock`."""
+
+    def __init__(self, scene: SceneConfig, settings: SimSettings = DATASET_SETTINGS) -> None:
+        try:
+            shape = get_shape(scene.shape)
+        except InvalidInputError as exc:
+            raise ConfigError(f"scene.shape: {exc}") from None
+        self.config = scene
+        self.lock = threading.RLock()
+        self.world = PushWorld(settings)
+        self.client = self.world.client
+        self.time = 0.0
+        props = ObjectProperties(
+            mass=scene.mass,
+            com_x=0.0,
+            com_y=0.0,
+            inertia_ratio=1.0,
+            contact_friction=scene.contact_friction,
+            surface_friction=scene.surface_friction,
+        )
+        self.world.load_object(shape.vertices, props)
+        x, y, yaw_deg = scene.pose
+        self.world.set_pose(np.array([x, y, math.radians(yaw_deg)]))
+        self.world.settle()
+        self._add_table()
+
+    def _add_table(self) -> None:
+        """Colour the floor plane as a table (pybullet draws it as a checkerboard by default)."""
+        p.changeVisualShape(
+            self.world.floor, -1, rgbaColor=TABLE_RGBA, textureUniqueId=-1,
+            physicsClientId=self.client,
+        )  # fmt: skip
+
+    @property
+    def time_step(self) -> float:
+        return self.world.settings.time_step
+
+    def step(self) -> None:
+        with self.lock:
+            p.stepSimulation(physicsClientId=self.client)
+            self.time += self.time_step
+
+    def object_pose(self) -> np.ndarray:
+        """The object's table pose (x, y, θ)."""
+        with self.lock:
+            return self.world.pose()
+
+    def close(self) -> None:
+        with self.lock:
+            self.world.close()
