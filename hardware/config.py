@@ -146,6 +146,8 @@ class SimPusherConfig(PusherConfig):
     tip_radius: float = 0.00475
     #: Give up (unreachable) when IK leaves the tip this far from its target (m).
     ik_tolerance: float = 0.002
+    #: Pace motions to the wall clock (for watching them live); otherwise as fast as it computes.
+    realtime: bool = False
     faults: PusherFaults = field(default_factory=PusherFaults)
 
     def __post_init__(self) -> None:

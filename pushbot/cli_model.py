@@ -16,7 +16,7 @@ Subparsers = Any  # argparse's private _SubParsersAction
 
 def register(groups: Subparsers, bench_cmds: Subparsers, formatter: type) -> Subparsers:
     """Add the model commands; returns the `evaluate` sub-command group for other modules."""
-    from pushbot.models import ALL_MODELS, TRAINABLE
+    from pushbot.model_catalogue import REFERENCE_NAMES, TRAINABLE_SUMMARIES
 
     train = groups.add_parser(
         "train",
@@ -25,14 +25,14 @@ def register(groups: Subparsers, bench_cmds: Subparsers, formatter: type) -> Sub
         description="Train one registered model (Adagrad, lr 1e-3 with exponential decay). "
         "A checkpoint is written after every epoch; curves go to CKPT.curves.csv/.png. "
         "Run under torchrun for DistributedDataParallel.\n\nmodels: "
-        + "; ".join(f"{k}: {v.summary}" for k, v in TRAINABLE.items()),
+        + "; ".join(f"{k}: {v}" for k, v in TRAINABLE_SUMMARIES.items()),
         epilog="examples:\n  pushbot train --data data/simpush --model anp --epochs 20 "
         "--out runs/anp.pt\n  torchrun --nproc-per-node 2 -m pushbot.cli train --data "
         "data/simpush --model anp --out runs/anp.pt",
     )
     train.add_argument("--data", type=Path, nargs="+", required=True,
                        help="dataset directory (several: their shards are pooled)")  # fmt: skip
-    train.add_argument("--model", required=True, choices=sorted(TRAINABLE))
+    train.add_argument("--model", required=True, choices=sorted(TRAINABLE_SUMMARIES))
     train.add_argument("--out", type=Path, required=True, help="checkpoint file to write")
     train.add_argument("--epochs", type=int, default=20)
     train.add_argument("--batch-size", type=int, help="tuples per step (default: paper's)")
@@ -68,7 +68,7 @@ def register(groups: Subparsers, bench_cmds: Subparsers, formatter: type) -> Sub
     pred.add_argument("--data", type=Path, required=True)
     pred.add_argument("--checkpoints", type=Path, nargs="+", help="checkpoint files")
     pred.add_argument("--models", default="knn,prior_mean",
-                      help=f"reference models, comma-separated ({', '.join(ALL_MODELS[-2:])}); "
+                      help=f"reference models, comma-separated ({', '.join(REFERENCE_NAMES)}); "
                       "'none' for none")  # fmt: skip
     pred.add_argument("--split", choices=("train", "test", "all"), default="test")
     pred.add_argument("--tuples-per-config", type=int, default=50)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from pushbot.model_catalogue import TRAINABLE_SUMMARIES
 from pushbot.networks import (
     FEATURES,
     AttentionBlock,
@@ -200,14 +201,15 @@ class ModelSpec:
 
 
 TRAINABLE: dict[str, ModelSpec] = {
-    "anp": ModelSpec(ANP, 32, "the proposed ANP model with action maps and residual attention"),
-    "naive_cnn": ModelSpec(NaiveCNN, 128, "CNN + privileged properties, no priors (MSE)"),
-    "pushnet": ModelSpec(PushNetLSTM, 32, "adapted Push-Net: LSTM over priors + CoM loss (MSE)"),
-    "feature": ModelSpec(FeatureANP, 32, "Model I: action and outcome vectors, no mask"),
-    "no_action_maps": ModelSpec(NoActionMapsANP, 32, "Model II: tiled mask + action vectors"),
-    "no_residual_attention": ModelSpec(
-        NoResidualAttentionANP, 32, "Model III: MLP decoder instead of residual attention"
-    ),
+    name: ModelSpec(build, batch, TRAINABLE_SUMMARIES[name])
+    for name, build, batch in (
+        ("anp", ANP, 32),
+        ("naive_cnn", NaiveCNN, 128),
+        ("pushnet", PushNetLSTM, 32),
+        ("feature", FeatureANP, 32),
+        ("no_action_maps", NoActionMapsANP, 32),
+        ("no_residual_attention", NoResidualAttentionANP, 32),
+    )
 }
 
 

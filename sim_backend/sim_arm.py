@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 
 import numpy as np
 import pybullet_data
@@ -123,9 +124,12 @@ class SimArmPusher(PusherDriver):
         duration = max(distance / speed, abs(turn) / 1.0)  # yaw at most 1 rad/s
         steps = max(1, math.ceil(duration / self.scene.time_step))
         faults = self.config.faults
+        began = time.perf_counter()
         for k in range(1, steps + 1):
             if self._halt_now.is_set():
                 return
+            if self.config.realtime:
+                time.sleep(max(0.0, k * self.scene.time_step - (time.perf_counter() - began)))
             f = k / steps
             position = start.position + f * (target.position - start.position)
             self._set_tip(

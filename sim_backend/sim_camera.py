@@ -7,6 +7,7 @@ the faults of the config (a hang, dropped frames) are injected here.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -23,12 +24,17 @@ GL_FROM_OPTICAL = np.diag([1.0, -1.0, -1.0, 1.0])
 
 
 def projection_matrix(k: Intrinsics, near: float, far: float) -> np.ndarray:
-    """The OpenGL projection of the pinhole `k` (pixel centres at integer coordinates)."""
+    """The OpenGL projection of the pinhole `k`, pixel centres at integer coordinates.
+
+    pybullet's TinyRenderer samples pixel (u, r) at window (u, H - 1 - r), not at the pixel's
+    centre: hence no half-pixel term in x and a whole pixel in y (measured: a rendered box's
+    centroid lands within 0.1 px of its projection).
+    """
     w, h = k.width, k.height
     return np.array(
         [
-            [2 * k.fx / w, 0.0, 1 - 2 * (k.cx + 0.5) / w, 0.0],
-            [0.0, 2 * k.fy / h, 2 * (k.cy + 0.5) / h - 1, 0.0],
+            [2 * k.fx / w, 0.0, 1 - 2 * k.cx / w, 0.0],
+            [0.0, 2 * k.fy / h, 2 * (k.cy + 1) / h - 1, 0.0],
             [0.0, 0.0, -(far + near) / (far - near), -2 * far * near / (far - near)],
             [0.0, 0.0, -1.0, 0.0],
         ]
@@ -63,6 +69,7 @@ class SimDepthCamera(DepthSource):
         self._connected = False
         self._frame_number = 0
         self._delivered = 0
+        self._last_stamp = -math.inf
 
     def connect(self) -> None:
         self._connected = True
@@ -111,7 +118,9 @@ class SimDepthCamera(DepthSource):
                 flags=p.ER_NO_SEGMENTATION_MASK,
                 physicsClientId=self.scene.client,
             )
-            stamp = self.scene.time
+            # the sim clock, but advancing at the frame rate while nothing moves
+            stamp = max(self.scene.time, self._last_stamp + 1.0 / cfg.fps)
+            self._last_stamp = stamp
         colour = np.asarray(rgba, dtype=np.uint8).reshape(k.height, k.width, 4)[:, :, :3].copy()
         buffer = np.asarray(depth_buffer, dtype=np.float64).reshape(k.height, k.width)
         depth = linear_depth(buffer, cfg.near, cfg.far)

@@ -121,3 +121,10 @@ def test_a_file_that_is_not_resnet50_is_refused(tmp_path: Path) -> None:
     (tmp_path / "junk.pth").write_bytes(b"not a zip")
     with pytest.raises(CheckpointError, match="not a readable"):
         load_resnet50_weights(ResNet50Stem(), tmp_path / "junk.pth")
+
+
+def test_the_torch_free_catalogue_lists_the_registry():
+    from pushbot.model_catalogue import ALL_MODEL_NAMES
+    from pushbot.models import ALL_MODELS
+
+    assert ALL_MODEL_NAMES == ALL_MODELS

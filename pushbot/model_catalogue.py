@@ -1,0 +1,14 @@
+"""The registered models' names and one-line summaries, without importing torch (for the CLI)."""
+
+from __future__ import annotations
+
+TRAINABLE_SUMMARIES: dict[str, str] = {
+    "anp": "the proposed ANP model with action maps and residual attention",
+    "naive_cnn": "CNN + privileged properties, no priors (MSE)",
+    "pushnet": "adapted Push-Net: LSTM over priors + CoM loss (MSE)",
+    "feature": "Model I: action and outcome vectors, no mask",
+    "no_action_maps": "Model II: tiled mask + action vectors",
+    "no_residual_attention": "Model III: MLP decoder instead of residual attention",
+}
+REFERENCE_NAMES = ("knn", "prior_mean")
+ALL_MODEL_NAMES = (*TRAINABLE_SUMMARIES, *REFERENCE_NAMES)

@@ -1,0 +1,1 @@
+"""Fakes of the hardware SDK modules (the only things faked in pushbot's tests)."""
