@@ -12,7 +12,14 @@ Subparsers = Any  # argparse's private _SubParsersAction
 
 
 def register(groups: Subparsers, formatter: type) -> None:
-    hw = groups.add_parser("hw", help="check and move the rig's devices", formatter_class=formatter)
+    hw = groups.add_parser(
+        "hw",
+        help="check and move the rig's devices",
+        formatter_class=formatter,
+        description="The rig's camera and pusher, as configured in a rig YAML (configs/*.yaml).",
+        epilog="examples:\n  pushbot hw check --config configs/sim.yaml\n"
+        "  pushbot hw move --config configs/sim.yaml --to 0.40 0.05 0.15",
+    )
     cmds = hw.add_subparsers(dest="command", required=True, metavar="COMMAND")
     check = cmds.add_parser(
         "check",
