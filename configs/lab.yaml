@@ -27,8 +27,8 @@ pusher:
   controller_limits: true   # also set the controller's reduced-mode boundary and speed cap
 
 safety:
-  workspace_min: [0.15, -0.30, 0.0]
-  workspace_max: [0.65, 0.30, 0.40]
+  workspace_min: [0.20, -0.25, 0.0]
+  workspace_max: [0.60, 0.25, 0.30]
   table_z: 0.0
   table_clearance: 0.008
   max_speed: 0.10

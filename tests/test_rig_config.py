@@ -44,7 +44,7 @@ def edited(tmp_path: Path, change) -> Path:  # noqa: ANN001
         (lambda d: d["safety"].update(workspace_min=[0.1, 0.2]),
          "safety.workspace_min: expected 3 values, got 2"),
         (lambda d: d["safety"].update(workspace_max=[0.1, 0.3, 0.4]),
-         "safety.workspace_max: x maximum 0.1 is not above minimum 0.15"),
+         "safety.workspace_max: x maximum 0.1 is not above minimum 0.2"),
         (lambda d: d["pusher"]["home"].update(xyz=[0.9, 0.0, 0.25]),
          "pusher.home: target x = 0.9000 m is outside the workspace"),
         (lambda d: d["pusher"].update(travel_speed=0.5),

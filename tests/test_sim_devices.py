@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from pathlib import Path
 from dataclasses import replace
 
 import numpy as np
@@ -212,3 +213,18 @@ def test_realtime_pacing_follows_the_wall_clock(scene):
     start = time.perf_counter()
     arm.move_to(ToolPose.pointing_down(0.3, 0.01, 0.25), 0.05)  # 0.2 s of motion
     assert time.perf_counter() - start >= 0.2
+
+
+def test_the_simulated_arm_reaches_the_whole_shipped_workspace():
+    from pushbot.rig import build_rig
+
+    rig = build_rig(Path(__file__).resolve().parents[1] / "configs" / "sim.yaml")
+    arm, limits = rig.pusher.inner, rig.config.safety
+    arm.connect()
+    (x0, y0, _), (x1, y1, z1) = limits.workspace_min, limits.workspace_max
+    for x in np.linspace(x0, x1, 4):
+        for y in np.linspace(y0, y1, 4):
+            for z in (limits.floor_z, z1):
+                for yaw in (-2.5, 0.0, 2.5):
+                    arm._check_reachable(ToolPose.pointing_down(x, y, z, yaw))  # raises if not
+    rig.disconnect()
