@@ -23,7 +23,7 @@ pusher:
   travel_speed: 0.05
   tool_length: 0.12
   acceleration: 0.5
-  motion_timeout_s: 30.0
+  motion_timeout_s: 10.0    # margin beyond length / speed
   controller_limits: true   # also set the controller's reduced-mode boundary and speed cap
 
 safety:

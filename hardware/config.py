@@ -26,6 +26,10 @@ class PoseConfig:
     xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
+    def __post_init__(self) -> None:
+        require(all(abs(v) <= 5.0 for v in self.xyz), "xyz", "must be within ±5 m")
+        require(all(abs(v) <= 360.0 for v in self.rpy_deg), "rpy_deg", "must be within ±360°")
+
     def matrix(self) -> np.ndarray:
         roll, pitch, yaw = (math.radians(v) for v in self.rpy_deg)
         return transform(rpy_matrix(roll, pitch, yaw), np.array(self.xyz))
@@ -37,6 +41,9 @@ class HomeConfig:
 
     xyz: tuple[float, float, float]
     yaw_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        require(abs(self.yaw_deg) <= 180.0, "yaw_deg", "must be within ±180°")
 
     def pose(self) -> ToolPose:
         return ToolPose.pointing_down(*self.xyz, yaw=math.radians(self.yaw_deg))
@@ -68,6 +75,7 @@ class PusherFaults:
         for key in ("error_at_push", "estop_at_push"):
             value = getattr(self, key)
             require(value is None or value >= 1, key, "pushes are counted from 1")
+        require(self.error_code >= 1, "error_code", "a controller error code is >= 1")
 
 
 @dataclass(frozen=True)
@@ -86,7 +94,7 @@ class CameraConfig:
         require(16 <= self.width <= 4096, "width", "must be within 16..4096 pixels")
         require(16 <= self.height <= 4096, "height", "must be within 16..4096 pixels")
         require(1 <= self.fps <= 300, "fps", "must be within 1..300")
-        require(self.timeout_s > 0, "timeout_s", "must be > 0")
+        require(0.001 <= self.timeout_s <= 60, "timeout_s", "must be within 0.001..60 s")
 
 
 @dataclass(frozen=True)
@@ -109,8 +117,14 @@ class SimCameraConfig(CameraConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        require(self.fx > 0 and self.fy > 0, "fx", "focal lengths must be > 0")
-        require(0 < self.near < self.far, "near", "must satisfy 0 < near < far")
+        require(0 < self.fx <= 20 * self.width, "fx", "must be within (0, 20 x width] px")
+        require(0 < self.fy <= 20 * self.height, "fy", "must be within (0, 20 x height] px")
+        if self.cx is not None:
+            require(0 <= self.cx < self.width, "cx", "must lie within the image")
+        if self.cy is not None:
+            require(0 <= self.cy < self.height, "cy", "must lie within the image")
+        require(self.seed >= 0, "seed", "must be >= 0")
+        require(0 < self.near < self.far <= 100, "near", "must satisfy 0 < near < far <= 100 m")
         require(self.depth_noise_at_1m >= 0, "depth_noise_at_1m", "must be >= 0")
         require(0 <= self.dropout < 1, "dropout", "must be within [0, 1)")
 
@@ -163,7 +177,8 @@ class XArmConfig(PusherConfig):
     type: Literal["xarm"] = "xarm"
     ip: str = ""
     acceleration: float = 0.5  # m/s^2
-    motion_timeout_s: float = 30.0
+    #: A motion may take this long beyond its length / speed before it counts as stuck.
+    motion_timeout_s: float = 10.0
     #: Also set the controller's reduced-mode TCP boundary and speed cap from `safety`.
     controller_limits: bool = True
 
@@ -183,6 +198,13 @@ class SceneConfig:
     mass: float = 0.2
     surface_friction: float = 0.5
     contact_friction: float = 0.5
+
+    def __post_init__(self) -> None:
+        require(abs(self.pose[0]) <= 2 and abs(self.pose[1]) <= 2, "pose", "x, y within ±2 m")
+        require(abs(self.pose[2]) <= 360, "pose", "yaw within ±360°")
+        require(0.01 <= self.mass <= 10.0, "mass", "must be within 0.01..10 kg")
+        for key in ("surface_friction", "contact_friction"):
+            require(0.01 <= getattr(self, key) <= 2.0, key, "must be within 0.01..2")
 
 
 CAMERA_TYPES: dict[str, type[CameraConfig]] = {"sim": SimCameraConfig, "realsense": RealSenseConfig}
@@ -250,7 +272,7 @@ def _typed(registry: dict[str, type], section: object, path: Path, name: str) ->
     if not isinstance(section, dict):
         raise ConfigError(f"{path}: {name}: expected a mapping")
     kind = section.get("type")
-    if kind not in registry:
+    if not isinstance(kind, str) or kind not in registry:
         raise ConfigError(
             f"{path}: {name}.type: {kind!r} is not one of {', '.join(sorted(registry))}"
         )

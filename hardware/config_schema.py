@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from pathlib import Path
@@ -98,12 +99,18 @@ def convert(hint: Any, value: Any, where: str) -> Any:
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{where}: expected a number, got {_kind(value)}")
-        if value != value or value in (float("inf"), float("-inf")):
+        try:
+            number = float(value)
+        except OverflowError:
+            raise ConfigError(f"{where}: {str(value)[:12]}... is out of range") from None
+        if not math.isfinite(number):
             raise ConfigError(f"{where}: must be finite")
-        return float(value)
+        return number
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{where}: expected an integer, got {_kind(value)}")
+        if abs(value) > 2**31:
+            raise ConfigError(f"{where}: {str(value)[:12]}... is out of range")
         return value
     if hint is bool:
         if not isinstance(value, bool):

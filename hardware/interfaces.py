@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import threading
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -12,8 +13,9 @@ from hardware.errors import (
     EmergencyStopError,
     MotionStoppedError,
     NotConnectedError,
+    PusherError,
 )
-from hardware.types import Frame, PushCommand, PushResult, ToolPose
+from hardware.types import Frame, PushCommand, PushResult, ToolPose, home_path
 
 #: Returns T_base_camera at the moment it is called (e.g. tool pose x hand-eye), or None.
 PoseProvider = Callable[[], "np.ndarray | None"]
@@ -121,15 +123,17 @@ class Pusher(ABC):
 
 
 class PusherDriver(Pusher):
-    """A device driver: the latch, the stop flag and the push primitive built from linear moves.
+    """A device driver: the latch, the stop flag and the motions built from linear moves.
 
-    Subclasses implement `_move_linear` (blocking; it should return early when `_halt` is called
-    from another thread), `_halt`, `_halt_emergency`, `_release_emergency` and `_clear_error`.
+    Subclasses implement `_move_linear` (blocking; it must return early once `interrupted` is
+    true, which `stop` and `emergency_stop` make so from another thread), `_halt`,
+    `_halt_emergency`, `_release_emergency` and `_clear_error`. One command runs at a time.
     """
 
     def __init__(self) -> None:
         self._estop = threading.Event()
         self._stopped = threading.Event()
+        self._busy = threading.Lock()
         #: Pushes started since connect; the primitive's current motion ("approach", "push", ...).
         self.push_count = 0
         self.phase: str | None = None
@@ -138,23 +142,31 @@ class PusherDriver(Pusher):
     def estopped(self) -> bool:
         return self._estop.is_set()
 
+    @property
+    def interrupted(self) -> bool:
+        """A stop or an e-stop arrived during the current command."""
+        return self._stopped.is_set() or self._estop.is_set()
+
     def move_to(self, pose: ToolPose, speed: float) -> None:
-        self._require_motion_allowed()
-        self._stopped.clear()
-        self._move_linear(pose, speed)
-        self._raise_if_interrupted()
+        with self._command():
+            self._segment(pose, speed)
+
+    def home(self) -> None:
+        with self._command():
+            for target in home_path(self.tool_pose(), self.home_pose):
+                self._segment(target, self.travel_speed)
 
     def push(self, command: PushCommand) -> PushResult:
-        self._require_motion_allowed()
-        self.push_count += 1
-        before = self.tool_pose()
-        try:
-            for phase, target, speed in command.segments():
-                self.phase = phase
-                self.move_to(target, speed)
-        finally:
-            self.phase = None
-        return PushResult(command, before, self.tool_pose())
+        with self._command():
+            self.push_count += 1
+            before = self.tool_pose()
+            try:
+                for phase, target, speed in command.segments(before):
+                    self.phase = phase
+                    self._segment(target, speed)
+            finally:
+                self.phase = None
+            return PushResult(command, before, self.tool_pose())
 
     def stop(self) -> None:
         self._stopped.set()
@@ -171,6 +183,23 @@ class PusherDriver(Pusher):
 
     def clear_error(self) -> None:
         self._clear_error()
+
+    @contextmanager
+    def _command(self) -> Iterator[None]:
+        """One command at a time; a stop from before the command does not carry over."""
+        if not self._busy.acquire(blocking=False):
+            raise PusherError(f"{self.name} is busy with another motion")
+        try:
+            self._stopped.clear()
+            self._require_motion_allowed()
+            yield
+        finally:
+            self._busy.release()
+
+    def _segment(self, pose: ToolPose, speed: float) -> None:
+        self._raise_if_interrupted()  # a stop between two motions of one command
+        self._move_linear(pose, speed)
+        self._raise_if_interrupted()
 
     def _require_motion_allowed(self) -> None:
         if not self.is_connected:

@@ -112,8 +112,13 @@ class ToolPose:
 
     @classmethod
     def pointing_down(cls, x: float, y: float, z: float, yaw: float = 0.0) -> ToolPose:
-        """Tool z axis pointing at the table (roll 180°, pitch 0°), as an xArm 5 requires."""
-        return cls(float(x), float(y), float(z), math.pi, 0.0, float(yaw))
+        """Tool z axis pointing at the table (roll 180°, pitch 0°), as an xArm 5 requires.
+
+        The yaw is wrapped into [-π, π] (720° is 0°).
+        """
+        yaw = float(yaw)
+        wrapped = math.remainder(yaw, 2 * math.pi) if math.isfinite(yaw) else yaw
+        return cls(float(x), float(y), float(z), math.pi, 0.0, wrapped)
 
     @classmethod
     def from_matrix(cls, T_base_tool: np.ndarray) -> ToolPose:
@@ -177,15 +182,30 @@ class PushCommand:
     def length(self) -> float:
         return math.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1])
 
-    def segments(self) -> list[tuple[str, ToolPose, float]]:
-        """(name, target, speed) of each straight-line motion, in order."""
+    def segments(self, current: ToolPose | None = None) -> list[tuple[str, ToolPose, float]]:
+        """(name, target, speed) of each straight-line motion, in order.
+
+        From a `current` pose below the approach height (e.g. halted mid-push), the tip first
+        lifts straight up, so that it does not cut through the object on its way.
+        """
         (sx, sy), (ex, ey), yaw = self.start, self.end, self.yaw
-        return [
+        lift = []
+        if current is not None and current.z < self.approach_z - 1e-6:
+            lift = [("lift", current.moved_to(current.x, current.y, self.approach_z),
+                     self.travel_speed)]  # fmt: skip
+        return lift + [
             ("approach", ToolPose.pointing_down(sx, sy, self.approach_z, yaw), self.travel_speed),
             ("descend", ToolPose.pointing_down(sx, sy, self.push_z, yaw), self.travel_speed),
             ("push", ToolPose.pointing_down(ex, ey, self.push_z, yaw), self.speed),
             ("retreat", ToolPose.pointing_down(ex, ey, self.approach_z, yaw), self.travel_speed),
         ]
+
+
+def home_path(current: ToolPose, home: ToolPose) -> list[ToolPose]:
+    """Home from `current`: straight up to the home height first when below it, then across."""
+    if current.z < home.z - 1e-6:
+        return [current.moved_to(current.x, current.y, home.z), home]
+    return [home]
 
 
 @dataclass(frozen=True)

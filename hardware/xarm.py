@@ -41,6 +41,7 @@ API_CODES = {
 CONTROLLER_ERRORS = {
     1: "emergency stop button pushed",
     2: "control box emergency IO triggered",
+    3: "three-state switch emergency stop",
     21: "kinematic error",
     22: "self-collision",
     23: "joint angle exceeds its limit",
@@ -52,6 +53,9 @@ CONTROLLER_ERRORS = {
     40: "no IK solution",
 }
 MM = 1000.0
+#: Controller errors that are the arm's own emergency stops.
+HARDWARE_ESTOPS = (1, 2, 3)
+WAIT_TIMEOUT = 100
 
 
 class XArmPusher(PusherDriver):
@@ -66,6 +70,7 @@ class XArmPusher(PusherDriver):
         self._arm: Any = None
         self.error_code = 0
         self.warn_code = 0
+        self._needs_ready = False  # after a stop the controller sits in state 4
 
     # -- connection and bring-up --
     def connect(self) -> None:
@@ -139,9 +144,15 @@ class XArmPusher(PusherDriver):
         )
 
     def _on_error_warn(self, data: dict[str, int]) -> None:
-        """The SDK's report thread calls this whenever the error or warning code changes."""
+        """The SDK's report thread calls this whenever the error or warning code changes.
+
+        The arm's own e-stops (button, control-box IO, three-state switch) set the latch too.
+        """
         self.error_code = int(data.get("error_code", 0))
         self.warn_code = int(data.get("warn_code", 0))
+        if self.error_code in HARDWARE_ESTOPS:
+            self._estop.set()
+            self._stopped.set()
         if self.error_code:
             log.error("xArm error %s", _describe(self.error_code))
         elif self.warn_code:
@@ -151,6 +162,11 @@ class XArmPusher(PusherDriver):
     def _move_linear(self, pose: ToolPose, speed: float) -> None:
         require_pointing_down(pose)
         self._require_arm()
+        if self._needs_ready:
+            self._check(self._arm.set_state(0), "set_state(0)")
+            self._needs_ready = False
+        distance = float(((pose.position - self.tool_pose().position) ** 2).sum() ** 0.5)
+        timeout = distance / speed + self.config.motion_timeout_s
         code = self._arm.set_position(
             x=pose.x * MM,
             y=pose.y * MM,
@@ -162,15 +178,18 @@ class XArmPusher(PusherDriver):
             mvacc=self.config.acceleration * MM,
             is_radian=False,
             wait=True,
-            timeout=self.config.motion_timeout_s,
+            timeout=timeout,
         )
-        if self._stopped.is_set():
+        if self.interrupted:
             return  # halted on purpose: the caller raises MotionStopped / EmergencyStop
+        if code == WAIT_TIMEOUT:  # the arm may still be moving: halt it before reporting
+            self._halt()
         self._check(code, "move")
 
     def _halt(self) -> None:
         if self._arm is not None:
             self._arm.set_state(4)
+            self._needs_ready = True
 
     def _halt_emergency(self) -> None:
         if self._arm is not None:
@@ -188,7 +207,14 @@ class XArmPusher(PusherDriver):
         self._check(arm.motion_enable(enable=True), "motion_enable")
         self._check(arm.set_mode(0), "set_mode(0)")
         self._check(arm.set_state(0), "set_state(0)")
+        # The SDK reports success for these calls even when the controller refused them (e.g.
+        # the e-stop button is still pressed), so read the error back.
+        code, (error, _) = arm.get_err_warn_code()
+        self._check(code, "get_err_warn_code")
+        if error:
+            raise PusherError(f"the xArm still reports {_describe(error)}", error)
         self.error_code = 0
+        self._needs_ready = False
 
     # -- helpers --
     def _require_arm(self) -> None:

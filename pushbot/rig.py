@@ -18,6 +18,7 @@ from hardware.config import (
     XArmConfig,
     load_rig_config,
 )
+from hardware.errors import ConfigError
 from hardware.interfaces import DepthSource, Pusher, PusherDriver
 from hardware.safety import SafePusher
 
@@ -67,7 +68,10 @@ def build_rig(config: RigConfig | Path | str) -> Rig:
         from sim_backend.sim_scene import SimScene
 
         settings = replace(DATASET_SETTINGS, pusher_radius=config.pusher.tip_radius)
-        scene = SimScene(config.scene, settings)
+        try:
+            scene = SimScene(config.scene, settings)
+        except ConfigError as exc:
+            raise ConfigError(f"{config.source}: {exc}") from None
         driver = SimArmPusher(scene, config.pusher)
     elif isinstance(config.pusher, XArmConfig):
         from hardware.xarm import XArmPusher

@@ -9,7 +9,6 @@ forward kinematics: a target the arm cannot reach fails with the reach error, as
 from __future__ import annotations
 
 import math
-import threading
 import time
 
 import numpy as np
@@ -41,7 +40,6 @@ class SimArmPusher(PusherDriver):
         self._connected = False
         self._error_code: int | None = None
         self._pose = config.home.pose()
-        self._halt_now = threading.Event()
         c = scene.client
         with scene.lock:
             self.arm = p.loadURDF(
@@ -102,7 +100,17 @@ class SimArmPusher(PusherDriver):
         return self.config.travel_speed
 
     def tool_pose(self) -> ToolPose:
-        return self._pose
+        """The tip's pose measured by forward kinematics of the arm's joints."""
+        with self.scene.lock:
+            state = p.getLinkState(
+                self.arm, FLANGE_LINK, computeForwardKinematics=1,
+                physicsClientId=self.scene.client,
+            )  # fmt: skip
+        rotation = np.array(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        T = np.eye(4)
+        T[:3, :3] = rotation
+        T[:3, 3] = np.array(state[4]) + rotation[:, 2] * self.config.tool_length
+        return ToolPose.from_matrix(T)
 
     @property
     def error_code(self) -> int | None:
@@ -117,7 +125,6 @@ class SimArmPusher(PusherDriver):
             )
         require_pointing_down(pose)
         self._check_reachable(pose)
-        self._halt_now.clear()
         start, target = self._pose, pose
         distance = float(np.linalg.norm(target.position - start.position))
         turn = wrap_angle(target.yaw - start.yaw)
@@ -126,7 +133,7 @@ class SimArmPusher(PusherDriver):
         faults = self.config.faults
         began = time.perf_counter()
         for k in range(1, steps + 1):
-            if self._halt_now.is_set():
+            if self.interrupted:
                 return
             if self.config.realtime:
                 time.sleep(max(0.0, k * self.scene.time_step - (time.perf_counter() - began)))
@@ -148,11 +155,15 @@ class SimArmPusher(PusherDriver):
                     )
 
     def _check_reachable(self, pose: ToolPose) -> None:
-        """Refuse a target the arm cannot reach before moving (the joints are restored)."""
+        """Refuse a target the arm cannot reach before moving: the joints are restored and the
+        arm stays ready (a controller refuses such a command without entering an error)."""
         with self.scene.lock:
             saved, current = self.joint_positions(), self._pose
             try:
                 self._set_tip(pose, tolerance=self.config.ik_tolerance, drive=False)
+            except PusherError:
+                self._error_code = None
+                raise
             finally:
                 for joint, angle in zip(self.joints, saved, strict=True):
                     p.resetJointState(self.arm, joint, angle, physicsClientId=self.scene.client)
@@ -169,6 +180,7 @@ class SimArmPusher(PusherDriver):
                     self.arm, FLANGE_LINK, flange.tolist(), orientation,
                     maxNumIterations=100, residualThreshold=1e-8, physicsClientId=c,
                 )  # fmt: skip
+                q = self._within_limits(q)
                 for joint, angle in zip(self.joints, q, strict=True):
                     p.resetJointState(self.arm, joint, angle, physicsClientId=c)
                 tip = self._fk_tip()
@@ -193,6 +205,16 @@ class SimArmPusher(PusherDriver):
                 )
         self._pose = pose
 
+    def _within_limits(self, q: tuple[float, ...]) -> list[float]:
+        """Each joint angle shifted by whole turns into its limits where that is possible
+        (the same pose; pybullet's IK lets continuous joints wind up past their limits)."""
+        out = []
+        for angle, lo, hi in zip(q, self._lower, self._upper, strict=True):
+            turns = 0.0 if lo <= angle <= hi else math.ceil((lo - angle) / (2 * math.pi))
+            shifted = angle + 2 * math.pi * turns
+            out.append(shifted if lo <= shifted <= hi else angle)
+        return out
+
     def _fk_tip(self) -> np.ndarray:
         state = p.getLinkState(
             self.arm, FLANGE_LINK, computeForwardKinematics=1, physicsClientId=self.scene.client
@@ -209,10 +231,10 @@ class SimArmPusher(PusherDriver):
 
     # -- halting and recovery --
     def _halt(self) -> None:
-        self._halt_now.set()
+        """The motion loop sees `interrupted` at its next step and returns."""
 
     def _halt_emergency(self) -> None:
-        self._halt_now.set()
+        """As `_halt`: the loop checks the latch every step."""
 
     def _release_emergency(self) -> None:
         """An xArm needs its error cleared and motion re-enabled after an e-stop, too."""

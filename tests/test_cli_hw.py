@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
 
 from pushbot.cli import main
@@ -28,7 +29,8 @@ def test_hw_check_json_on_the_shipped_sim_config():
     assert 0.98 < camera["depth"]["valid_fraction"] <= 1.0  # 0.5% dropout configured
     assert abs(camera["depth"]["median_m"] - 0.35) < 0.002  # table 0.35 m under the camera
     pose = pusher["tool_pose"]
-    assert (pose["x_m"], pose["y_m"], pose["z_m"]) == (0.3, 0.0, 0.25)
+    # measured by the simulated arm's forward kinematics, at home
+    assert [pose["x_m"], pose["y_m"], pose["z_m"]] == pytest.approx([0.3, 0.0, 0.25], abs=1e-5)
     assert pusher["moved"] is False and pusher["estopped"] is False
 
 
@@ -42,7 +44,9 @@ def test_hw_move_inside_and_outside_the_workspace(capsys):
     assert main(["hw", "move", "--config", str(SIM), "--to", "0.40", "0.05", "0.15", "--yaw",
                  "30", "--json"]) == 0  # fmt: skip
     reached = json.loads(capsys.readouterr().out)["tool_pose"]
-    assert abs(reached["x_m"] - 0.40) < 1e-9 and abs(reached["yaw_deg"] - 30) < 1e-9
+    assert [reached["x_m"], reached["y_m"], reached["z_m"]] == pytest.approx([0.4, 0.05, 0.15],
+                                                                            abs=1e-5)  # fmt: skip
+    assert reached["yaw_deg"] == pytest.approx(30, abs=1e-3)
     assert main(["hw", "move", "--config", str(SIM), "--to", "0.40", "0.05", "0.001"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "nothing moved" in err[0] and "below the table clearance" in err[0]

@@ -40,7 +40,8 @@ def edited(tmp_path: Path, change) -> Path:  # noqa: ANN001
         (lambda d: d["camera"].update(type="kinect"), "camera.type: 'kinect' is not one of"),
         (lambda d: d["camera"].update(width="wide"), "camera.width: expected an integer"),
         (lambda d: d["camera"].update(dropout=1.5), "camera.dropout: must be within"),
-        (lambda d: d["safety"].update(max_speed=-1), "safety.max_speed: must be > 0"),
+        (lambda d: d["safety"].update(max_speed=-1),
+         "safety.max_speed: must be within (0, 1.0] m/s"),
         (lambda d: d["safety"].update(workspace_min=[0.1, 0.2]),
          "safety.workspace_min: expected 3 values, got 2"),
         (lambda d: d["safety"].update(workspace_max=[0.1, 0.3, 0.4]),
@@ -54,6 +55,11 @@ def edited(tmp_path: Path, change) -> Path:  # noqa: ANN001
         (lambda d: d["pusher"].update(type="xarm", ip="10.0.0.1", faults=None) or
          d["pusher"].pop("faults"), "a rig is either all simulated or all real"),
         (lambda d: d["camera"].update(mount="ceiling"), "camera.mount: 'ceiling' is not one of"),
+        (lambda d: d["camera"].update(type=[1]), "camera.type: [1] is not one of"),
+        (lambda d: d["safety"].update(table_z=10**400), "safety.table_z: 1000000000"),
+        (lambda d: d["scene"].update(mass=-1.0), "scene.mass: must be within 0.01..10 kg"),
+        (lambda d: d["camera"].update(cx=1e9), "camera.cx: must lie within the image"),
+        (lambda d: d["pusher"]["home"].update(yaw_deg=1e308), "pusher.home.yaw_deg: must be"),
     ],
 )  # fmt: skip
 def test_mistakes_name_file_key_and_reason(tmp_path, change, message):

@@ -62,7 +62,8 @@ def within_limits(pose: ToolPose, speed: float) -> bool:
         x0 <= pose.x <= x1
         and y0 <= pose.y <= y1
         and max(z0, 0.028) <= pose.z <= z1
-        and 0 < speed <= 0.1
+        and abs(pose.yaw) <= math.pi
+        and 0.001 <= speed <= 0.1
     )
 
 
@@ -76,8 +77,8 @@ def axis(lo: float, hi: float) -> st.SearchStrategy[float]:
 
 
 x, y, z = axis(0.15, 0.65), axis(-0.3, 0.3), axis(0.028, 0.4)
-speed = st.one_of(st.floats(1e-6, 0.1), st.floats(1e-6, 0.1),
-                  st.sampled_from([0.1000001, 0.0, -0.01, math.nan, 5.0]))  # fmt: skip
+speed = st.one_of(st.floats(0.001, 0.1), st.floats(0.001, 0.1), st.floats(0.0, 0.002),
+                  st.sampled_from([0.1000001, 0.0009999, 0.0, -0.01, math.nan, 5.0]))  # fmt: skip
 move = st.tuples(st.just("move"), x, y, z, speed)
 
 
@@ -109,7 +110,7 @@ def test_no_command_outside_the_limits_reaches_the_driver(commands):
         else:
             _, start, end, push_z, approach_z, v, travel = command
             cmd = PushCommand(start, end, push_z, approach_z, v, travel)
-            expected = [(t, s) for _, t, s in cmd.segments()]
+            expected = [(t, s) for _, t, s in cmd.segments(driver.pose)]
             length_ok = 0 < cmd.length <= 0.1 and approach_z >= push_z
             act = lambda cmd=cmd: safe.push(cmd)  # noqa: E731
         allowed = all(within_limits(p, s) for p, s in expected) and (
@@ -150,3 +151,36 @@ def test_a_home_outside_the_workspace_is_refused_at_construction():
     bad = SafetyLimits((0.4, -0.3, 0.0), (0.65, 0.3, 0.4), table_z=0.0)
     with pytest.raises(SafetyError, match="home"):
         SafePusher(driver, bad)
+
+
+def test_an_arm_found_outside_the_limits_is_not_moved():
+    driver = RecordingDriver()
+    safe = SafePusher(driver, LIMITS)
+    driver.pose = ToolPose.pointing_down(0.9, 0.6, -0.05)  # e.g. left there by hand
+    with pytest.raises(SafetyError, match="the tool's x = 0.9000 m is outside .* by hand"):
+        safe.move_to(ToolPose.pointing_down(0.4, 0.0, 0.2), 0.05)
+    with pytest.raises(SafetyError, match="outside"):
+        safe.home()
+    with pytest.raises(SafetyError, match="outside"):
+        safe.push(PushCommand((0.35, 0.0), (0.38, 0.0), 0.03, 0.06, 0.01, 0.05))
+    assert driver.received == []
+
+
+def test_home_and_push_from_low_lift_straight_up_first():
+    driver = RecordingDriver()
+    safe = SafePusher(driver, LIMITS)
+    driver.pose = ToolPose.pointing_down(0.4, 0.1, 0.03)  # halted at push height
+    safe.push(PushCommand((0.3, 0.0), (0.33, 0.0), 0.03, 0.08, 0.01, 0.05))
+    first = driver.received[0][0]
+    assert (first.x, first.y, first.z) == (0.4, 0.1, 0.08)
+    driver.pose = ToolPose.pointing_down(0.35, 0.0, 0.03)
+    driver.received.clear()
+    safe.home()
+    assert [(p.x, p.y, p.z) for p, _ in driver.received] == [(0.35, 0.0, 0.25), (0.3, 0.0, 0.25)]
+
+
+def test_yaw_is_wrapped_or_refused():
+    assert ToolPose.pointing_down(0.4, 0.0, 0.1, yaw=math.radians(720)).yaw == 0.0
+    safe = SafePusher(RecordingDriver(), LIMITS)
+    with pytest.raises(SafetyError, match="yaw 573.0° is outside"):
+        safe.move_to(ToolPose(0.4, 0.0, 0.1, yaw=10.0), 0.05)

@@ -137,9 +137,9 @@ def test_the_arm_pushes_the_object_along_the_push(scene):
     expected = 0.385 - (0.37 - 0.00475)
     assert after[0] - before[0] == pytest.approx(expected, abs=0.002)
     assert abs(after[1]) < 1e-3 and abs(after[2]) < math.radians(1)
-    assert result.tool_after.position == pytest.approx([0.385, 0.0, 0.06], abs=1e-9)
-    tip = arm._fk_tip()
-    assert tip == pytest.approx([0.385, 0.0, 0.06], abs=1e-4)  # the URDF arm is really there
+    # the tool pose is measured by the URDF arm's forward kinematics
+    assert result.tool_after.position == pytest.approx([0.385, 0.0, 0.06], abs=1e-5)
+    assert result.tool_before.position == pytest.approx(HOME.xyz, abs=1e-5)
 
 
 def test_unreachable_and_tilted_targets_move_nothing(scene):
@@ -149,7 +149,6 @@ def test_unreachable_and_tilted_targets_move_nothing(scene):
         arm.move_to(ToolPose.pointing_down(1.2, 0.0, 0.1), 0.05)
     assert err.value.code == 40
     assert arm.joint_positions() == pytest.approx(joints)
-    arm.clear_error()
     with pytest.raises(InvalidInputError, match="point down"):
         arm.move_to(ToolPose(0.4, 0.0, 0.2, roll=math.pi, pitch=0.2), 0.05)
     assert arm.joint_positions() == pytest.approx(joints)
@@ -160,13 +159,16 @@ def test_injected_estop_mid_push_latches(scene):
     with pytest.raises(EmergencyStopError, match="during the motion"):
         arm.push(PUSH)
     halted = arm.tool_pose()
-    assert PUSH.start[0] < halted.x < PUSH.end[0] and halted.z == pytest.approx(PUSH.push_z)
+    assert PUSH.start[0] < halted.x < PUSH.end[0]
+    assert halted.z == pytest.approx(PUSH.push_z, abs=1e-5)
     with pytest.raises(EmergencyStopError, match="latched"):
         arm.home()
-    assert arm.tool_pose() == halted
+    assert arm.tool_pose().position == pytest.approx(halted.position, abs=1e-9)
     arm.clear_emergency_stop()
-    arm.home()
-    assert arm.tool_pose() == HOME.pose()
+    object_before = scene.object_pose()
+    arm.home()  # straight up first, then across: the object is not touched on the way
+    assert arm.tool_pose().position == pytest.approx(HOME.xyz, abs=1e-5)
+    assert scene.object_pose() == pytest.approx(object_before, abs=1e-3)
 
 
 def test_injected_arm_error_mid_push_needs_clearing(scene):
@@ -216,15 +218,38 @@ def test_realtime_pacing_follows_the_wall_clock(scene):
 
 
 def test_the_simulated_arm_reaches_the_whole_shipped_workspace():
-    from pushbot.rig import build_rig
+    from hardware.config import load_rig_config
 
-    rig = build_rig(Path(__file__).resolve().parents[1] / "configs" / "sim.yaml")
-    arm, limits = rig.pusher.inner, rig.config.safety
+    config = load_rig_config(Path(__file__).resolve().parents[1] / "configs" / "sim.yaml")
+    world = SimScene(config.scene)
+    arm = SimArmPusher(world, config.pusher)
     arm.connect()
+    limits = config.safety
     (x0, y0, _), (x1, y1, z1) = limits.workspace_min, limits.workspace_max
-    for x in np.linspace(x0, x1, 4):
-        for y in np.linspace(y0, y1, 4):
-            for z in (limits.floor_z, z1):
-                for yaw in (-2.5, 0.0, 2.5):
-                    arm._check_reachable(ToolPose.pointing_down(x, y, z, yaw))  # raises if not
-    rig.disconnect()
+    corners = [(x, y, z) for x in (x0, x1) for y in (y0, y1) for z in (limits.floor_z, z1)]
+    for yaw in (-3.1, -1.5, 0.0, 1.5, 3.1):
+        for x, y, z in corners:  # arriving at each from the previous one, not from a fresh arm
+            arm.move_to(ToolPose.pointing_down(x, y, z, yaw), 0.5)
+    world.close()
+
+
+def test_a_stop_during_the_reach_check_is_not_lost(scene, monkeypatch):
+    arm = arm_in(scene)
+    check = arm._check_reachable
+
+    def check_then_stop(pose: ToolPose) -> None:
+        check(pose)
+        arm.stop()  # arrives after the command began, before the first step
+
+    monkeypatch.setattr(arm, "_check_reachable", check_then_stop)
+    with pytest.raises(MotionStoppedError):
+        arm.move_to(ToolPose.pointing_down(0.5, 0.2, 0.1), 0.05)
+    assert arm.tool_pose().position == pytest.approx(HOME.xyz, abs=1e-5)  # not one step taken
+
+
+def test_a_refused_target_leaves_the_arm_ready(scene):
+    arm = arm_in(scene)
+    with pytest.raises(PusherError, match="out of reach"):
+        arm.move_to(ToolPose.pointing_down(1.2, 0.0, 0.1), 0.05)
+    assert arm.error_code is None
+    arm.move_to(ToolPose.pointing_down(0.35, 0.0, 0.2), 0.1)

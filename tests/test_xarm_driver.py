@@ -94,7 +94,7 @@ def test_a_controller_error_mid_move_surfaces_its_code_and_recovers(monkeypatch)
     start = len(sdk.calls)
     arm.clear_error()
     assert sdk.names()[start:] == ["clean_error", "clean_warn", "motion_enable", "set_mode",
-                                   "set_state"]  # fmt: skip
+                                   "set_state", "get_err_warn_code"]  # fmt: skip
     arm.move_to(ToolPose.pointing_down(0.4, 0.0, 0.1), 0.02)
     assert sdk.position[:3] == pytest.approx([400.0, 0.0, 100.0])
 
@@ -133,13 +133,59 @@ def test_stop_from_another_thread_halts_a_blocking_move(monkeypatch):
     assert not worker.is_alive()
     assert isinstance(caught[0], MotionStoppedError)
     assert sdk.last("set_state")[0][0] == 4
+    sdk.inject["block_moves"] = False
+    arm.move_to(ToolPose.pointing_down(0.4, 0.0, 0.1), 0.02)  # a stop does not latch
+    assert sdk.position[:3] == pytest.approx([400.0, 0.0, 100.0])
+
+
+def test_the_arms_own_estop_button_latches_and_must_be_released(monkeypatch):
+    arm, sdk = connected(monkeypatch, block_moves=True)
+    caught: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            arm.move_to(ToolPose.pointing_down(0.4, 0.0, 0.1), 0.02)
+        except BaseException as exc:  # noqa: BLE001 - handed to the test thread
+            caught.append(exc)
+
+    worker = threading.Thread(target=run)
+    worker.start()
+    while "set_position" not in sdk.names():
+        time.sleep(0.001)
+    sdk.press_estop()  # reaches the driver through the SDK's error callback
+    worker.join(2.0)
+    assert isinstance(caught[0], EmergencyStopError) and arm.estopped
+    with pytest.raises(PusherError, match="still reports controller error 1") as err:
+        arm.clear_emergency_stop()  # the SDK says 0 to every call; the error is read back
+    assert err.value.code == 1 and arm.estopped
+    sdk.release_estop()
+    arm.clear_emergency_stop()
+    assert not arm.estopped
+    sdk.inject["block_moves"] = False
+    arm.move_to(ToolPose.pointing_down(0.4, 0.0, 0.1), 0.02)
+
+
+def test_every_bring_up_code_is_checked(monkeypatch):
+    for call in ("motion_enable", "set_tcp_offset", "set_reduced_tcp_boundary", "set_fence_mode",
+                 "set_reduced_mode", "set_state"):  # fmt: skip
+        fake = fake_xarm.install(monkeypatch, fail_calls={call: 12})
+        arm = XArmPusher(CONFIG, LIMITS)
+        with pytest.raises(PusherError, match="parameter error") as err:
+            arm.connect()
+        assert err.value.code == 12 and not arm.is_connected
+        assert fake.instances[-1].names()[-1] == "disconnect"
 
 
 def test_timeouts_and_connection_failures_are_errors(monkeypatch):
-    arm, _ = connected(monkeypatch, timeout_on_move=True)
+    arm, sdk = connected(monkeypatch, timeout_on_move=True)
     with pytest.raises(PusherError, match="did not finish") as err:
         arm.move_to(ToolPose.pointing_down(0.4, 0.0, 0.1), 0.02)
     assert err.value.code == 100
+    assert sdk.names()[-1] == "set_state" and sdk.last("set_state")[0][0] == 4  # halted
+    # the wait allows the motion's own duration plus the margin: from the SDK's start pose
+    # (201.5, 0, 140.5) mm, 0.2026 m at 2 cm/s, + 10 s
+    distance = math.hypot(0.4 - 0.2015, 0.1 - 0.1405)
+    assert sdk.last("set_position")[1]["timeout"] == pytest.approx(distance / 0.02 + 10.0)
     fake_xarm.install(monkeypatch, connect_error=True)
     with pytest.raises(PusherError, match="cannot connect to the xArm at 10.0.0.5"):
         XArmPusher(CONFIG, LIMITS).connect()

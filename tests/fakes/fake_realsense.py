@@ -37,11 +37,18 @@ class distortion(enum.Enum):  # noqa: N801
 
 
 class Intrinsics:
-    def __init__(self, width: int, height: int) -> None:
+    """A D435's colour intrinsics, or its depth imager's (another lens) for `stream.depth`."""
+
+    def __init__(self, width: int, height: int, kind: stream = stream.color) -> None:
         self.width, self.height = width, height
-        self.fx, self.fy, self.ppx, self.ppy = 612.5, 611.8, width / 2 + 3.2, height / 2 - 1.7
-        self.model = distortion.inverse_brown_conrady
-        self.coeffs = [0.01, -0.02, 0.001, 0.0005, 0.0]
+        if kind is stream.color:
+            self.fx, self.fy, self.ppx, self.ppy = 612.5, 611.8, width / 2 + 3.2, height / 2 - 1.7
+            self.model = distortion.inverse_brown_conrady
+            self.coeffs = [0.01, -0.02, 0.001, 0.0005, 0.0]
+        else:
+            self.fx, self.fy, self.ppx, self.ppy = 385.1, 385.1, width / 2 - 0.4, height / 2 + 0.9
+            self.model = distortion.brown_conrady
+            self.coeffs = [0.0] * 5
 
 
 class State:
@@ -141,14 +148,13 @@ class pipeline:  # noqa: N801
         STATE.started = True
         (_, w, h, _, _) = next(s for s in STATE.streams if s[0] is stream.color)
         self._size = (w, h)
-        color_profile = types.SimpleNamespace(
-            as_video_stream_profile=lambda: types.SimpleNamespace(
-                get_intrinsics=lambda: Intrinsics(w, h)
-            )
-        )
+
+        def profile(kind: stream) -> Any:
+            video = types.SimpleNamespace(get_intrinsics=lambda: Intrinsics(w, h, kind))
+            return types.SimpleNamespace(as_video_stream_profile=lambda: video)
+
         return types.SimpleNamespace(
-            get_device=lambda: _Device(STATE.enabled_device),
-            get_stream=lambda kind: color_profile,
+            get_device=lambda: _Device(STATE.enabled_device), get_stream=profile
         )
 
     def wait_for_frames(self, timeout_ms: int = 5000) -> _Frameset:

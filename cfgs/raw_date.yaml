@@ -1,0 +1,3 @@
+camera:
+  type: sim
+  seed: 2024-01-01

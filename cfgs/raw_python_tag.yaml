@@ -1,0 +1,1 @@
+camera: !!python/object:os.system {}
