@@ -13,6 +13,7 @@ import shapely
 from shapely.geometry import LinearRing, Polygon
 
 from hardware.errors import InvalidPolygonError
+from hardware.topdown import pixel_to_world, world_to_pixel  # noqa: F401 - re-exported
 
 ArrayLike2D = np.ndarray | Sequence[Sequence[float]]
 
@@ -335,38 +336,6 @@ def convex_split(vertices: ArrayLike2D, attempts: int = 24) -> list[np.ndarray]:
 
 
 # --------------------------------------------------------------------------- masks
-
-
-def world_to_pixel(
-    points: ArrayLike2D,
-    metres_per_pixel: float,
-    size: int = 224,
-    center: Sequence[float] = (0.0, 0.0),
-) -> np.ndarray:
-    """World ``(x, y)`` to continuous ``(row, col)``; pixel centres sit at integer values.
-
-    Row 0 is the +y edge of the image and column 0 the -x edge. ``np.rint`` of the result is the
-    index of the pixel containing the point.
-    """
-    p = np.asarray(points, dtype=np.float64)
-    cx, cy = float(center[0]), float(center[1])
-    col = (p[..., 0] - cx) / metres_per_pixel + size / 2.0 - 0.5
-    row = -(p[..., 1] - cy) / metres_per_pixel + size / 2.0 - 0.5
-    return np.stack([row, col], axis=-1)
-
-
-def pixel_to_world(
-    pixels: ArrayLike2D,
-    metres_per_pixel: float,
-    size: int = 224,
-    center: Sequence[float] = (0.0, 0.0),
-) -> np.ndarray:
-    """``(row, col)`` (integer = pixel centre) to world ``(x, y)``; inverse of world_to_pixel."""
-    rc = np.asarray(pixels, dtype=np.float64)
-    cx, cy = float(center[0]), float(center[1])
-    x = cx + (rc[..., 1] + 0.5 - size / 2.0) * metres_per_pixel
-    y = cy - (rc[..., 0] + 0.5 - size / 2.0) * metres_per_pixel
-    return np.stack([x, y], axis=-1)
 
 
 def rasterize_polygon(

@@ -26,6 +26,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from hardware.errors import DatasetError, InvalidInputError
+from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
 from sim_backend.geometry import (
     perimeter_length,
     perimeter_point,
@@ -42,8 +43,6 @@ CONTACT_POINTS = 18
 DIRECTIONS_DEG = tuple(float(a) for a in np.linspace(-75.0, 75.0, 10))
 PUSH_LENGTH_M = 0.03
 PERTURBATION_M = 0.002
-MASK_SIZE = 224
-METRES_PER_PIXEL = 0.003
 
 
 @dataclass(frozen=True)
