@@ -1,0 +1,211 @@
+"""Calibration files: YAML with metadata, written atomically and validated when read."""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+
+from hardware.errors import ConfigError
+from hardware.types import Intrinsics
+
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class IntrinsicsCalibration:
+    """A camera's intrinsics, as calibrated or read from the device."""
+
+    intrinsics: Intrinsics
+    method: str
+    residuals: dict[str, Any] = field(default_factory=dict)
+    created: str = ""
+
+
+@dataclass(frozen=True)
+class HandEyeCalibration:
+    """The camera's mount: T_tool_camera (eye in hand) or T_base_camera (eye to hand)."""
+
+    setup: Literal["eye_in_hand", "eye_to_hand"]
+    transform: np.ndarray
+    image_size: tuple[int, int]
+    method: str
+    residuals: dict[str, Any] = field(default_factory=dict)
+    created: str = ""
+
+    @property
+    def frame_name(self) -> str:
+        return "T_tool_camera" if self.setup == "eye_in_hand" else "T_base_camera"
+
+
+def now() -> str:
+    return dt.datetime.now(dt.UTC).replace(microsecond=0).isoformat().replace("+00:00", "Z")
+
+
+def write_yaml(path: Path, document: dict[str, Any]) -> None:
+    """Write atomically: a temporary file in the same directory, then a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as handle:
+            yaml.safe_dump(document, handle, sort_keys=False)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_intrinsics(path: Path, calibration: IntrinsicsCalibration) -> None:
+    k = calibration.intrinsics
+    write_yaml(
+        path,
+        {
+            "kind": "intrinsics",
+            "format_version": FORMAT_VERSION,
+            "created": calibration.created or now(),
+            "method": calibration.method,
+            "image_size": [k.width, k.height],
+            "camera_matrix": k.matrix().tolist(),
+            "distortion_model": k.distortion_model,
+            "distortion": [float(c) for c in k.distortion],
+            "residuals": calibration.residuals,
+        },
+    )
+
+
+def save_handeye(path: Path, calibration: HandEyeCalibration) -> None:
+    write_yaml(
+        path,
+        {
+            "kind": "handeye",
+            "format_version": FORMAT_VERSION,
+            "created": calibration.created or now(),
+            "setup": calibration.setup,
+            "method": calibration.method,
+            "image_size": list(calibration.image_size),
+            calibration.frame_name: np.asarray(calibration.transform).tolist(),
+            "residuals": calibration.residuals,
+        },
+    )
+
+
+def load_intrinsics(path: Path, image_size: tuple[int, int] | None = None) -> IntrinsicsCalibration:
+    """Read an intrinsics file; refuse one made for another `image_size` (width, height)."""
+    doc = _read(path, "intrinsics")
+    size = _size(doc, path, image_size)
+    K = _matrix(doc, "camera_matrix", (3, 3), path)
+    if K[0, 0] <= 0 or K[1, 1] <= 0 or abs(K[0, 1]) > 1e-9 or list(K[2]) != [0.0, 0.0, 1.0]:
+        raise ConfigError(
+            f"{path}: camera_matrix is not a pinhole matrix [[fx,0,cx],[0,fy,cy],[0,0,1]]"
+        )
+    distortion = doc.get("distortion", [])
+    if not isinstance(distortion, list) or not all(_finite(v) for v in distortion):
+        raise ConfigError(f"{path}: distortion must be a list of numbers")
+    model = doc.get("distortion_model", "brown_conrady")
+    intrinsics = Intrinsics(
+        width=size[0],
+        height=size[1],
+        fx=float(K[0, 0]),
+        fy=float(K[1, 1]),
+        cx=float(K[0, 2]),
+        cy=float(K[1, 2]),
+        distortion_model=str(model),
+        distortion=tuple(float(v) for v in distortion),
+    )
+    return IntrinsicsCalibration(
+        intrinsics,
+        str(doc.get("method", "")),
+        doc.get("residuals") or {},
+        str(doc.get("created", "")),
+    )
+
+
+def load_handeye(path: Path, image_size: tuple[int, int] | None = None) -> HandEyeCalibration:
+    """Read a hand-eye file; refuse another resolution's or a non-rigid transform."""
+    doc = _read(path, "handeye")
+    setup = doc.get("setup")
+    if setup not in ("eye_in_hand", "eye_to_hand"):
+        raise ConfigError(f"{path}: setup must be eye_in_hand or eye_to_hand, got {setup!r}")
+    name = "T_tool_camera" if setup == "eye_in_hand" else "T_base_camera"
+    T = _matrix(doc, name, (4, 4), path)
+    problem = rigid_problem(T)
+    if problem:
+        raise ConfigError(f"{path}: {name} is not a rigid transform ({problem})")
+    return HandEyeCalibration(
+        setup,
+        T,
+        _size(doc, path, image_size),
+        str(doc.get("method", "")),
+        doc.get("residuals") or {},
+        str(doc.get("created", "")),
+    )
+
+
+def rigid_problem(T: np.ndarray, tolerance: float = 1e-6) -> str | None:
+    """Why a 4x4 matrix is not a rigid transform, or None."""
+    R = T[:3, :3]
+    if not np.allclose(T[3], [0, 0, 0, 1]):
+        return "last row is not 0 0 0 1"
+    error = float(np.abs(R.T @ R - np.eye(3)).max())
+    if error > tolerance:
+        return f"rotation is not orthonormal (error {error:.2g})"
+    if np.linalg.det(R) < 0:
+        return "rotation is a reflection"
+    return None
+
+
+def _read(path: Path, kind: str) -> dict[str, Any]:
+    try:
+        doc = yaml.safe_load(Path(path).read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such calibration file") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ConfigError(
+            f"{path}: not a readable YAML calibration file ({type(exc).__name__})"
+        ) from None
+    if not isinstance(doc, dict) or doc.get("kind") != kind:
+        found = doc.get("kind") if isinstance(doc, dict) else type(doc).__name__
+        raise ConfigError(f"{path}: not a {kind} calibration file (kind: {found!r})")
+    version = doc.get("format_version")
+    if version != FORMAT_VERSION:
+        raise ConfigError(f"{path}: format_version {version!r}; pushbot reads {FORMAT_VERSION}")
+    return doc
+
+
+def _size(doc: dict[str, Any], path: Path, expected: tuple[int, int] | None) -> tuple[int, int]:
+    size = doc.get("image_size")
+    if (
+        not isinstance(size, list)
+        or len(size) != 2
+        or not all(isinstance(v, int) and not isinstance(v, bool) and 0 < v <= 16384 for v in size)
+    ):
+        raise ConfigError(f"{path}: image_size must be [width, height] in pixels")
+    if expected is not None and tuple(size) != tuple(expected):
+        raise ConfigError(
+            f"{path}: calibrated for {size[0]}x{size[1]}, but the images are "
+            f"{expected[0]}x{expected[1]}"
+        )
+    return int(size[0]), int(size[1])
+
+
+def _matrix(doc: dict[str, Any], key: str, shape: tuple[int, int], path: Path) -> np.ndarray:
+    value = doc.get(key)
+    try:
+        matrix = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        matrix = np.zeros(0)
+    if matrix.shape != shape or not np.all(np.isfinite(matrix)):
+        raise ConfigError(f"{path}: {key} must be a {shape[0]}x{shape[1]} matrix of finite numbers")
+    return matrix
+
+
+def _finite(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)

@@ -1,0 +1,109 @@
+"""Depth to points, and the table plane: the geometric half of perception.
+
+Back-projection is numpy over a cached ray map (undistorted once per intrinsics); the table plane
+is open3d's RANSAC (`segment_plane`) on a subsample, refined by least squares on its inliers.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import cv2
+import numpy as np
+import open3d as o3d
+
+from hardware.errors import InvalidInputError
+from hardware.types import Intrinsics
+
+
+@lru_cache(maxsize=8)
+def ray_map(intrinsics: Intrinsics) -> np.ndarray:
+    """(H, W, 2) normalised image coordinates (x/z, y/z) of every pixel, lens distortion removed."""
+    k = intrinsics
+    cols, rows = np.meshgrid(
+        np.arange(k.width, dtype=np.float64), np.arange(k.height, dtype=np.float64)
+    )
+    if k.distortion_model == "none" or not any(k.distortion):
+        rays = np.stack([(cols - k.cx) / k.fx, (rows - k.cy) / k.fy], axis=-1)
+    else:
+        pixels = np.stack([cols, rows], axis=-1).reshape(-1, 1, 2)
+        rays = cv2.undistortPoints(pixels, k.matrix(), np.array(k.distortion)).reshape(
+            k.height, k.width, 2
+        )
+    rays = rays.astype(np.float32)
+    rays.setflags(write=False)
+    return rays
+
+
+def check_depth(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """A depth image as (H, W) float32 metres, or a clear refusal."""
+    depth = np.asarray(depth)
+    if depth.ndim == 3 and depth.shape[2] == 1:
+        depth = depth[:, :, 0]
+    if depth.ndim != 2:
+        raise InvalidInputError(f"depth must be an (H, W) image, got shape {depth.shape}")
+    if depth.shape != (intrinsics.height, intrinsics.width):
+        raise InvalidInputError(
+            f"depth is {depth.shape[1]}x{depth.shape[0]} but the intrinsics are for "
+            f"{intrinsics.width}x{intrinsics.height}"
+        )
+    if not np.issubdtype(depth.dtype, np.floating):
+        raise InvalidInputError(f"depth must be float metres, got {depth.dtype}")
+    depth = depth.astype(np.float32, copy=False)
+    valid = np.isfinite(depth) & (depth > 0)
+    if valid.mean() < 0.05:
+        raise InvalidInputError(
+            f"the depth frame is empty: {valid.mean() * 100:.1f}% of its pixels are finite and > 0"
+        )
+    return depth
+
+
+def dense_points(
+    depth: np.ndarray, intrinsics: Intrinsics, T_frame_camera: np.ndarray, stride: int = 1
+) -> np.ndarray:
+    """(H, W, 3) points of every `stride`-th pixel in a frame; NaN where there is no depth."""
+    rays = ray_map(intrinsics)[::stride, ::stride]
+    z = depth[::stride, ::stride]
+    z = np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32)
+    R = T_frame_camera[:3, :3].astype(np.float32)
+    t = T_frame_camera[:3, 3].astype(np.float32)
+    directions = rays[..., 0:1] * R[:, 0] + rays[..., 1:2] * R[:, 1] + R[:, 2]
+    return directions * z[..., None] + t
+
+
+def fit_plane(
+    points: np.ndarray, distance: float = 0.004, samples: int = 6000, seed: int = 0
+) -> tuple[np.ndarray, float, float]:
+    """The dominant plane n.p + d = 0 (n pointing to +z) and its inlier fraction.
+
+    RANSAC on at most `samples` points, then a least-squares fit to all its inliers.
+    """
+    if len(points) < 100:
+        raise InvalidInputError(f"only {len(points)} points to fit the table plane on")
+    rng = np.random.default_rng(seed)
+    subset = points[rng.choice(len(points), min(samples, len(points)), replace=False)]
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(subset.astype(np.float64)))
+    o3d.utility.random.seed(seed)
+    (a, b, c, d), inliers = cloud.segment_plane(distance, 3, 200)
+    normal = np.array([a, b, c])
+    residual = np.abs(subset @ normal + d)
+    inlier_points = subset[residual < distance].astype(np.float64)
+    centre = inlier_points.mean(axis=0)
+    _, _, vt = np.linalg.svd(inlier_points - centre, full_matrices=False)
+    normal = vt[2]
+    if normal[2] < 0:
+        normal = -normal
+    return normal, float(-normal @ centre), len(inliers) / len(subset)
+
+
+def table_frame(normal: np.ndarray, offset: float) -> np.ndarray:
+    """T_world_table: z along the plane's normal, origin where the world z axis meets the plane,
+    x along world x projected on the plane, so that table (x, y) are close to world (x, y)."""
+    z = normal / np.linalg.norm(normal)
+    x = np.array([1.0, 0.0, 0.0]) - z[0] * z
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    origin = np.array([0.0, 0.0, -offset / z[2]])
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, origin
+    return T
