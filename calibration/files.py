@@ -209,3 +209,52 @@ def _matrix(doc: dict[str, Any], key: str, shape: tuple[int, int], path: Path) -
 
 def _finite(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def load_pose(path: Path) -> np.ndarray:
+    """A camera pose T_world_camera from YAML (key `T_world_camera`, or a hand-eye file's
+    `T_base_camera`), plain text (4 rows of 4 numbers) or an autolab `.tf` file (from-frame,
+    to-frame, translation, 3 rotation rows)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such pose file") from None
+    except (OSError, UnicodeDecodeError):
+        raise ConfigError(f"{path}: not a readable text pose file") from None
+    lines = [line.split() for line in text.strip().splitlines() if line.strip()]
+    T = None
+    try:
+        numbers = [[float(v) for v in line] for line in lines]
+        if len(numbers) == 4 and all(len(row) == 4 for row in numbers):
+            T = np.array(numbers)
+    except ValueError:
+        numbers = None
+    if T is None and len(lines) == 6 and len(lines[0]) == 1 and len(lines[1]) == 1:
+        try:
+            rows = [[float(v) for v in line] for line in lines[2:]]
+        except ValueError:
+            rows = []
+        if [len(r) for r in rows] == [3, 3, 3, 3]:
+            T = np.eye(4)
+            T[:3, 3] = rows[0]
+            T[:3, :3] = rows[1:]
+    if T is None:
+        try:
+            doc = yaml.safe_load(text)
+        except yaml.YAMLError:
+            doc = None
+        if isinstance(doc, dict):
+            key = next((k for k in ("T_world_camera", "T_base_camera") if k in doc), None)
+            if key is not None:
+                T = _matrix(doc, key, (4, 4), path)
+    if T is None:
+        raise ConfigError(
+            f"{path}: not a camera pose (YAML with T_world_camera, 4 rows of 4 numbers, or a .tf)"
+        )
+    if not np.all(np.isfinite(T)):
+        raise ConfigError(f"{path}: the pose has non-finite numbers")
+    problem = rigid_problem(T, tolerance=1e-4)
+    if problem:
+        raise ConfigError(f"{path}: the pose is not a rigid transform ({problem})")
+    return T

@@ -89,6 +89,8 @@ class CameraConfig:
     #: `arm`: T_mount_camera is T_tool_camera (eye in hand); `fixed`: it is T_base_camera.
     mount: Literal["arm", "fixed"] = "arm"
     T_mount_camera: PoseConfig = field(default_factory=PoseConfig)
+    #: A hand-eye calibration file (relative to the config) that replaces T_mount_camera.
+    handeye: str = ""
 
     def __post_init__(self) -> None:
         require(16 <= self.width <= 4096, "width", "must be within 16..4096 pixels")

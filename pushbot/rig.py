@@ -95,9 +95,27 @@ def build_rig(config: RigConfig | Path | str) -> Rig:
     return Rig(config, camera, pusher, scene)
 
 
+def mount_transform(config: RigConfig) -> np.ndarray:
+    """The camera's mount: from the hand-eye calibration file when the config names one."""
+    camera = config.camera
+    if not camera.handeye:
+        return camera.T_mount_camera.matrix()
+    from calibration.files import load_handeye
+
+    path = Path(config.source).parent / camera.handeye
+    calibration = load_handeye(path, image_size=(camera.width, camera.height))
+    expected = "eye_in_hand" if camera.mount == "arm" else "eye_to_hand"
+    if calibration.setup != expected:
+        raise ConfigError(
+            f"{config.source}: camera.handeye {path} is {calibration.setup}, but the camera's "
+            f"mount is {camera.mount!r}"
+        )
+    return calibration.transform
+
+
 def camera_pose_provider(config: RigConfig, pusher: Pusher):
     """T_base_camera at capture: tool pose x T_tool_camera on the arm, or the fixed pose."""
-    T_mount_camera = config.camera.T_mount_camera.matrix()
+    T_mount_camera = mount_transform(config)
     if config.camera.mount == "fixed":
         return lambda: T_mount_camera.copy()
 
