@@ -128,9 +128,9 @@ def _parser() -> argparse.ArgumentParser:
 
     from pushbot import cli_hw, cli_model, cli_perception
 
-    cli_model.register(groups, bench_cmds, _Formatter)
+    evaluate_cmds = cli_model.register(groups, bench_cmds, _Formatter)
     cli_hw.register(groups, _Formatter)
-    cli_perception.register(groups, bench_cmds, _Formatter)
+    cli_perception.register(groups, bench_cmds, evaluate_cmds, _Formatter)
     return top
 
 

@@ -18,7 +18,9 @@ from hardware.errors import InvalidInputError
 Subparsers = Any  # argparse's private _SubParsersAction
 
 
-def register(groups: Subparsers, bench_cmds: Subparsers, formatter: type) -> None:
+def register(
+    groups: Subparsers, bench_cmds: Subparsers, evaluate_cmds: Subparsers, formatter: type
+) -> None:
     from calibration.board import SPEC_HELP
 
     calibrate = groups.add_parser(
@@ -81,6 +83,21 @@ def register(groups: Subparsers, bench_cmds: Subparsers, formatter: type) -> Non
     perceive.add_argument("--json", action="store_true", help="print object.json")
     perceive.set_defaults(run=_perceive)
 
+    evaluate = evaluate_cmds.add_parser(
+        "perception",
+        help="calibration and mask accuracy on the real recordings",
+        formatter_class=formatter,
+        description="Intrinsics from the 25 real chessboard images against OpenCV's reference "
+        "calibration of them, and image-space masks of the 5 real overhead depth frames against "
+        "the source's masks (IoU); both sets ship in tests/data/real.",
+        epilog="example:\n  pushbot evaluate perception --json",
+    )
+    evaluate.add_argument(
+        "--data", type=Path, help="the real recordings (default: tests/data/real)"
+    )
+    evaluate.add_argument("--json", action="store_true")
+    evaluate.set_defaults(run=_evaluate)
+
     bench = bench_cmds.add_parser(
         "perception",
         help="time one 640x480 frame to mask and pose, vs a plain open3d pipeline",
@@ -137,7 +154,10 @@ def _perceive(args: argparse.Namespace) -> int:
     else:
         fx, fy, cx, cy = args.K
         if not (fx > 0 and fy > 0 and 0 <= cx < width and 0 <= cy < height):
-            raise InvalidInputError(f"--K {args.K}: needs fx, fy > 0 and (cx, cy) in the image")
+            raise InvalidInputError(
+                f"--K {args.K}: needs fx, fy > 0 and the principal point inside the "
+                f"{width}x{height} depth image"
+            )
         intrinsics = Intrinsics(width, height, fx, fy, cx, cy)
     T_world_camera = load_pose(args.camera_pose)
     workspace = tuple(args.workspace) if args.workspace else _default_workspace(T_world_camera)
@@ -239,6 +259,23 @@ def _atomic(path: Path, write) -> None:  # noqa: ANN001
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from pushbot.evaluate_perception import DEFAULT_DATA, evaluate_perception
+
+    result = evaluate_perception(args.data or DEFAULT_DATA)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    intr, masks = result["intrinsics"], result["masks"]
+    errors = ", ".join(f"{k} {v:.3f}%" for k, v in intr["error_percent"].items())
+    print(f"intrinsics ({intr['used']}/{intr['images']} images): RMS {intr['rms_px']:.3f} px; "
+          f"vs reference: {errors} (target < 0.5%, RMS < 0.3 px)")  # fmt: skip
+    frames = ", ".join(f"{f['frame']}: {f['iou']:.3f}" for f in masks["frames"])
+    print(f"image-mask IoU: {frames}; mean {masks['mean_iou']:.3f} (target >= 0.85), min "
+          f"{masks['min_iou']:.3f} (target >= 0.7)")  # fmt: skip
+    return 0
 
 
 def _bench(args: argparse.Namespace) -> int:
