@@ -164,20 +164,25 @@ def solve_handeye(
     fits = []
     for name in [method, *(m for m in METHODS if m != method)]:
         start = X0 if name == method else _opencv(tool, views, name)
+        if not np.all(np.isfinite(start)):  # a degenerate start (NaN) from that method
+            continue
         fits.append(
             (*_refine(views, intrinsics, setup, start, board_height if flat_board else None), name)
         )
         if fits[-1][2] < GOOD_FIT_PX:
             break
+    if not fits:
+        raise InvalidInputError("hand-eye: no OpenCV method gave a starting point; vary the poses")
     X, Y, rms, start_method = min(fits, key=lambda f: f[2])
     residuals = _consistency(views, setup, X, Y)
     residuals.update(
         reprojection_rms_px=rms,
         views=len(views),
         rotation_axes_spread_deg=rotation_axes_spread(motions),
-        opencv_vs_refined_mm=float(np.linalg.norm(X0[:3, 3] - X[:3, 3]) * 1000),
-        opencv_vs_refined_deg=angle_deg(X0[:3, :3], X[:3, :3]),
     )
+    if np.all(np.isfinite(X0)):  # how far the chosen method's own answer was
+        residuals["opencv_vs_refined_mm"] = float(np.linalg.norm(X0[:3, 3] - X[:3, 3]) * 1000)
+        residuals["opencv_vs_refined_deg"] = angle_deg(X0[:3, :3], X[:3, :3])
     label = f"opencv calibrateHandEye ({method}) + reprojection refinement"
     if start_method != method:
         label += f" (started from {start_method}: {method}'s start did not converge)"

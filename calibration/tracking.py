@@ -1,9 +1,10 @@
 """Continuous object rotation between pushes, by registering each mask to the previous one.
 
 A mask's principal axis is ambiguous by 180° (and undefined for near-symmetric shapes), so after
-the first frame θ is carried forward: θ_new = θ_old + Δ, where Δ is the rotation that best maps
-the previous mask onto the new one about their centroids. Among rotations that fit nearly as
-well (a symmetric shape), the smallest is taken, so θ changes no more than the push turned it.
+the first frame θ is carried forward. Each new mask is registered (rotation about the centroids)
+to the first one, which does not drift as chaining frame to frame would; among the rotations
+that fit nearly as well (a symmetric shape), the one nearest the previous θ is taken, so θ
+changes no more than the push turned it.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import cv2
 import numpy as np
 
 #: Rotations whose overlap is within this of the best count as equally good (symmetry).
-TIE = 0.01
+TIE = 0.02
 COARSE_STEP_DEG = 2.0
 FINE_STEP_DEG = 0.25
 
@@ -31,21 +32,23 @@ def _overlap(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.minimum(a, b).sum() / max(np.maximum(a, b).sum(), 1e-9))
 
 
-def rotation_between(previous: np.ndarray, current: np.ndarray) -> tuple[float, float]:
-    """The rotation Δ (radians, counter-clockwise in the table frame) taking `previous` onto
-    `current`, and their overlap (intersection over union of the registered masks)."""
+def rotation_candidates(previous: np.ndarray, current: np.ndarray) -> list[tuple[float, float]]:
+    """Rotations Δ (radians, counter-clockwise in the table frame) taking `previous` onto
+    `current` about their centroids, with their overlap (IoU of the registered masks): the
+    best, and any others within TIE of it (symmetries)."""
     if not previous.any() or not current.any():
         raise ValueError("both masks must contain the object")
     radius = max(_radius(previous), _radius(current))
     side = int(2 * radius + 7)
-    a, b = _centred(previous, side), _centred(current, side)
+    before, after = _centred(previous, side), _centred(current, side)
     centre = ((side - 1) / 2.0, (side - 1) / 2.0)
 
     def score(delta_deg: float) -> float:
         # Row 0 is the +y edge, so OpenCV's counter-clockwise-on-screen is counter-clockwise
         # in the table frame too.
         turn = cv2.getRotationMatrix2D(centre, delta_deg, 1.0)
-        return _overlap(cv2.warpAffine(a, turn, (side, side), flags=cv2.INTER_LINEAR), b)
+        turned = cv2.warpAffine(before, turn, (side, side), flags=cv2.INTER_LINEAR)
+        return _overlap(turned, after)
 
     coarse = np.arange(-180.0, 180.0, COARSE_STEP_DEG)
     scores = np.array([score(d) for d in coarse])
@@ -56,10 +59,27 @@ def rotation_between(previous: np.ndarray, current: np.ndarray) -> tuple[float, 
         fine = np.arange(d - COARSE_STEP_DEG, d + COARSE_STEP_DEG + 1e-9, FINE_STEP_DEG)
         fine_scores = [score(f) for f in fine]
         k = int(np.argmax(fine_scores))
-        candidates.append((float(fine[k]), fine_scores[k]))
-    top = max(s for _, s in candidates)
-    delta, overlap = min((c for c in candidates if c[1] >= top - TIE), key=lambda c: abs(c[0]))
-    return math.radians(delta), overlap
+        # a parabola through the best and its neighbours: sub-step resolution
+        if 0 < k < len(fine) - 1:
+            left, peak, right = fine_scores[k - 1], fine_scores[k], fine_scores[k + 1]
+            curvature = left - 2 * peak + right
+            offset = 0.5 * (left - right) / curvature if curvature < 0 else 0.0
+            candidates.append((float(fine[k] + offset * FINE_STEP_DEG), peak))
+        else:
+            candidates.append((float(fine[k]), fine_scores[k]))
+    # one per basin: neighbouring coarse starts refine to the same rotation
+    distinct: list[tuple[float, float]] = []
+    for d, s in sorted(candidates, key=lambda c: -c[1]):
+        if all(abs((d - e + 180.0) % 360.0 - 180.0) > 2 * COARSE_STEP_DEG for e, _ in distinct):
+            distinct.append((d, s))
+    top = distinct[0][1]
+    return [(math.radians(d), s) for d, s in distinct if s >= top - TIE]
+
+
+def rotation_between(previous: np.ndarray, current: np.ndarray) -> tuple[float, float]:
+    """The smallest of the best-fitting rotations taking `previous` onto `current`, and its
+    overlap."""
+    return min(rotation_candidates(previous, current), key=lambda c: abs(c[0]))
 
 
 def _radius(mask: np.ndarray) -> float:
@@ -71,16 +91,22 @@ class RotationTracker:
     """Keeps θ continuous over a sequence of top-down masks of one object."""
 
     def __init__(self) -> None:
-        self.mask: np.ndarray | None = None
+        self.reference: np.ndarray | None = None
+        self.reference_theta = 0.0
         self.theta: float | None = None
         self.last_overlap = float("nan")
 
     def update(self, mask: np.ndarray, principal_theta: float) -> float:
-        """θ for `mask`: its principal axis the first time, the registered rotation after."""
-        if self.mask is None or self.theta is None:
+        """θ for `mask`: its principal axis the first time, registered to the first mask after."""
+        if self.reference is None or self.theta is None:
+            self.reference, self.reference_theta = mask.copy(), principal_theta
             self.theta = principal_theta
-        else:
-            delta, self.last_overlap = rotation_between(self.mask, mask)
-            self.theta = self.theta + delta
-        self.mask = mask.copy()
+            return self.theta
+        previous = self.theta
+        options = []
+        for delta, overlap in rotation_candidates(self.reference, mask):
+            theta = self.reference_theta + delta
+            theta += 2 * math.pi * round((previous - theta) / (2 * math.pi))  # nearest turn
+            options.append((abs(theta - previous), theta, overlap))
+        _, self.theta, self.last_overlap = min(options)
         return self.theta

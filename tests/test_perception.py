@@ -1,0 +1,180 @@
+"""Perception: real overhead frames against their masks, simulated frames against the truth,
+bad frames refused, rotation tracked."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from calibration.perception import PerceptionConfig, mask_pose, perceive
+from calibration.tracking import RotationTracker
+from hardware.config import SceneConfig, SimCameraConfig
+from hardware.errors import InvalidInputError
+from hardware.types import Intrinsics
+from pushbot.cli import main
+from pushbot.evaluate_perception import evaluate_masks
+from sim_backend.geometry import rasterize_polygon
+from sim_backend.shapes import get_shape
+from sim_backend.sim_camera import SimDepthCamera
+from sim_backend.sim_scene import SimScene
+
+REAL = Path(__file__).resolve().parent / "data" / "real" / "tabletop_depth"
+K = Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
+
+
+def test_real_frames_image_masks_against_the_source_masks():
+    result = evaluate_masks(REAL)
+    ious = [f["iou"] for f in result["frames"]]
+    assert len(ious) == 5
+    assert min(ious) >= 0.7 and np.mean(ious) >= 0.85  # the issue's targets
+
+
+def rotation_matrix(theta: float) -> np.ndarray:
+    return np.array([[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]])
+
+
+@pytest.fixture(scope="module")
+def sim_frame():
+    """An L-shape on the simulated table seen by a camera 0.6 m up, tilted 12°."""
+    pose = (0.42, 0.03, 25.0)
+    scene = SimScene(SceneConfig(shape="l_shape_18x8", pose=pose))
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", [180, 12, 0], degrees=True).as_matrix()
+    axis = T[:3, 2]
+    T[:3, 3] = np.array([0.40, 0.0, 0.0]) - axis * (0.6 / -axis[2])  # looking at (0.40, 0)
+    config = SimCameraConfig(mount="fixed", depth_noise_at_1m=0.001, dropout=0.005)
+    with SimDepthCamera(scene, config, lambda: T) as camera:
+        frame = camera.read()
+    scene.close()
+    return frame, pose
+
+
+def footprint(pose: tuple[float, float, float], shift: np.ndarray, config: PerceptionConfig):
+    x, y, yaw = pose
+    vertices = get_shape("l_shape_18x8").vertices @ rotation_matrix(math.radians(yaw)).T
+    return rasterize_polygon(vertices + [x, y] + shift, 0.003, 224, config.centre)
+
+
+@pytest.mark.parametrize("world_offset", [(0.0, 0.0, 0.0), (0.1, -0.05, 0.16)])
+def test_simulated_frame_topdown_mask_and_pose(sim_frame, world_offset):
+    frame, pose = sim_frame
+    T_world_base = np.eye(4)
+    T_world_base[:3, 3] = world_offset  # the table is not at z = 0 in the world
+    shift = np.array(world_offset[:2])
+    config = PerceptionConfig((0.12 + shift[0], 0.72 + shift[0], -0.3 + shift[1], 0.3 + shift[1]))
+    result = perceive(frame.depth, frame.intrinsics, T_world_base @ frame.T_base_camera, config)
+    assert result.T_world_table[2, 3] == pytest.approx(world_offset[2], abs=0.001)
+    truth = footprint(pose, shift, config)
+    iou = (result.mask_topdown & truth).sum() / (result.mask_topdown | truth).sum()
+    assert iou > 0.9
+    true_pose, _ = mask_pose(truth, 0.003, config.centre)
+    assert np.linalg.norm(result.pose[:2] - true_pose[:2]) < 0.003
+    assert abs(math.remainder(result.pose[2] - true_pose[2], math.pi)) < math.radians(2)
+    assert result.mask_image.shape == frame.depth.shape
+    assert result.mask_image.dtype == np.uint8 and set(np.unique(result.mask_image)) == {0, 255}
+
+
+def test_a_tilted_table_is_found(sim_frame):
+    frame, _ = sim_frame
+    tilt = np.eye(4)
+    tilt[:3, :3] = Rotation.from_euler("y", 3, degrees=True).as_matrix()
+    result = perceive(frame.depth, frame.intrinsics, tilt @ frame.T_base_camera,
+                      PerceptionConfig((0.12, 0.72, -0.3, 0.3)))  # fmt: skip
+    normal = result.T_world_table[:3, 2]
+    assert math.degrees(math.acos(normal @ tilt[:3, 2])) < 0.2
+
+
+def flat_scene(patches: list[tuple[int, int, int, int]]) -> tuple[np.ndarray, np.ndarray]:
+    """A camera 0.5 m straight above a table at world z = 0, with 2 cm boxes at pixel boxes."""
+    depth = np.full((480, 640), 0.5, np.float32)
+    for r0, r1, c0, c1 in patches:
+        depth[r0:r1, c0:c1] = 0.48
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[:3, 3] = [0.0, 0.0, 0.5]
+    return depth, T
+
+
+def test_none_several_and_edge_objects_are_refused():
+    config = PerceptionConfig((-0.25, 0.25, -0.2, 0.2))
+    depth, T = flat_scene([])
+    with pytest.raises(InvalidInputError, match="no object on the table"):
+        perceive(depth, K, T, config)
+    depth, T = flat_scene([(200, 240, 150, 200), (200, 240, 400, 450)])
+    with pytest.raises(InvalidInputError, match="2 objects on the table"):
+        perceive(depth, K, T, config)
+    depth, T = flat_scene([(200, 240, 300, 340), (200, 240, 352, 380)])  # 1.0 cm apart: one
+    assert perceive(depth, K, T, config).area_m2 > 0
+    depth, T = flat_scene([(200, 240, 0, 60)])  # at x = -0.3 m: beyond the workspace's edge
+    with pytest.raises(InvalidInputError, match="touches the workspace edge"):
+        perceive(depth, K, T, config)
+
+
+def test_bad_frames_via_the_cli_leave_nothing_behind(tmp_path, capsys):
+    pose = tmp_path / "pose.txt"
+    pose.write_text("1 0 0 0\n0 -1 0 0\n0 0 -1 0.5\n0 0 0 1\n")
+    cases = {
+        "nan.npy": (np.full((480, 640), np.nan, np.float32), "the depth frame is empty"),
+        "zeros.npy": (np.zeros((480, 640), np.float32), "the depth frame is empty"),
+        "shape.npy": (np.ones((480, 640, 3), np.float32), "depth must be (H, W)"),
+        "ints.npy": (np.ones((480, 640), np.uint16), "depth must be float metres"),
+    }
+    for name, (array, message) in cases.items():
+        np.save(tmp_path / name, array)
+        out = tmp_path / f"out-{name}"
+        code = main(["perceive", "--depth", str(tmp_path / name), "--K", "525", "525", "319.5",
+                     "239.5", "--camera-pose", str(pose), "--out", str(out)])  # fmt: skip
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and message in err and "\n" not in err, (name, err)
+        assert not out.exists() or not any(out.iterdir())
+    (tmp_path / "text.npy").write_text("not numpy")
+    assert main(["perceive", "--depth", str(tmp_path / "text.npy"), "--K", "525", "525", "319.5",
+                 "239.5", "--camera-pose", str(pose), "--out", str(tmp_path / "o")]) == 2  # fmt: skip
+    assert "not a .npy depth array" in capsys.readouterr().err
+
+
+def test_perceive_cli_on_a_real_frame(tmp_path, capsys):
+    first, second = tmp_path / "first", tmp_path / "second"
+    args = ["--K", "525", "525", "319.5", "239.5", "--camera-pose", str(REAL / "primesense.tf"),
+            "--workspace", "0.24", "0.62", "-0.3", "0.3"]  # fmt: skip
+    assert main(["perceive", "--depth", str(REAL / "depth_2.npy"), "--color",
+                 str(REAL / "color_2.png"), *args, "--out", str(first)]) == 0  # fmt: skip
+    capsys.readouterr()
+    topdown = cv2.imread(str(first / "mask_topdown.png"), cv2.IMREAD_GRAYSCALE)
+    image = cv2.imread(str(first / "mask_image.png"), cv2.IMREAD_GRAYSCALE)
+    assert topdown.shape == (224, 224) and image.shape == (480, 640)
+    assert (first / "overlay.png").exists()
+    report = json.loads((first / "object.json").read_text())
+    assert report["table_height_m"] == pytest.approx(0.160, abs=0.003)  # SOURCE.md's measure
+    assert 0.004 < report["area_m2"] < 0.02
+    # the same frame again, continuing from the first: θ carries over unchanged
+    assert main(["perceive", "--depth", str(REAL / "depth_2.npy"), *args, "--previous",
+                 str(first), "--out", str(second), "--json"]) == 0  # fmt: skip
+    again = json.loads(capsys.readouterr().out)
+    assert again["pose"]["theta_deg"] == pytest.approx(report["pose"]["theta_deg"], abs=0.3)
+    assert again["registration_overlap"] > 0.95
+
+
+def test_rotation_is_tracked_continuously_through_half_turns():
+    shape = get_shape("rect_10x8").vertices  # near-symmetric: its axis is ambiguous by 180°
+    tracker = RotationTracker()
+    start = math.radians(10)
+    for step in range(15):  # 15° per push, 210° in all
+        theta = start + math.radians(15 * step)
+        mask = rasterize_polygon(shape @ rotation_matrix(theta).T + [0.01 * step, 0.0], 0.003, 224)
+        principal = mask_pose(mask, 0.003, (0.0, 0.0))[0][2]
+        tracked = tracker.update(mask, principal)
+        assert tracked == pytest.approx(theta, abs=math.radians(1.0)), step
+    assert math.degrees(tracked) > 200  # not folded back into [-90°, 90°)
+
+
+def test_bench_perception_reports_its_keys(capsys):
+    assert main(["bench", "perception", "--repeats", "5", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["ms_per_frame"] > 0 and result["open3d_baseline_ms_per_frame"] > 0
