@@ -134,8 +134,9 @@ def test_bad_frames_via_the_cli_leave_nothing_behind(tmp_path, capsys):
         assert code == 2 and message in err and "\n" not in err, (name, err)
         assert not out.exists() or not any(out.iterdir())
     (tmp_path / "text.npy").write_text("not numpy")
-    assert main(["perceive", "--depth", str(tmp_path / "text.npy"), "--K", "525", "525", "319.5",
-                 "239.5", "--camera-pose", str(pose), "--out", str(tmp_path / "o")]) == 2  # fmt: skip
+    code = main(["perceive", "--depth", str(tmp_path / "text.npy"), "--K", "525", "525", "319.5",
+                 "239.5", "--camera-pose", str(pose), "--out", str(tmp_path / "o")])  # fmt: skip
+    assert code == 2
     assert "not a .npy depth array" in capsys.readouterr().err
 
 
