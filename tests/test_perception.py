@@ -179,3 +179,21 @@ def test_bench_perception_reports_its_keys(capsys):
     assert main(["bench", "perception", "--repeats", "5", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["ms_per_frame"] > 0 and result["open3d_baseline_ms_per_frame"] > 0
+
+
+def test_the_simulated_rigs_own_frames_give_the_objects_pose():
+    """Eye in hand end to end: the arm's pose x the mount places the camera; perception then
+    finds the object where the simulator has it."""
+    from pushbot.rig import build_rig
+
+    rig = build_rig(Path(__file__).resolve().parents[1] / "configs" / "sim.yaml")
+    with rig:
+        frame = rig.camera.read()
+        truth = rig.scene.object_pose()
+    x0, y0, _ = rig.config.safety.workspace_min
+    x1, y1, _ = rig.config.safety.workspace_max
+    result = perceive(frame.depth, frame.intrinsics, frame.T_base_camera,
+                      PerceptionConfig((x0, x1, y0, y1)))  # fmt: skip
+    assert np.linalg.norm(result.pose[:2] - truth[:2]) < 0.003  # rect_10x8: centroid = origin
+    assert abs(math.remainder(result.pose[2] - truth[2], math.pi)) < math.radians(2)
+    assert result.extent_m == pytest.approx((0.10, 0.08), abs=0.006)
