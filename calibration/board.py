@@ -63,8 +63,10 @@ class Board:
         return board
 
     def validate(self, spec: str) -> None:
-        if min(self.cols, self.rows) < 2 or not 0 < self.square < 1:
-            raise InvalidInputError(f"board {spec!r}: needs >= 2x2 and a square of 0-1 m")
+        if not (3 <= min(self.cols, self.rows) and max(self.cols, self.rows) <= 60):
+            raise InvalidInputError(f"board {spec!r}: needs 3 to 60 corners or squares each way")
+        if not 0.001 <= self.square <= 0.5:
+            raise InvalidInputError(f"board {spec!r}: the square must be 1 mm to 0.5 m")
         if self.kind == "charuco":
             if self.marker is None or not 0 < self.marker < self.square:
                 raise InvalidInputError(f"board {spec!r}: the marker must be smaller than a square")

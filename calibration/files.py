@@ -13,10 +13,12 @@ from typing import Any, Literal
 import numpy as np
 import yaml
 
-from hardware.errors import ConfigError
+from hardware.errors import ConfigError, InvalidInputError
 from hardware.types import Intrinsics
 
 FORMAT_VERSION = 1
+#: The coefficient counts OpenCV's distortion model accepts (k1 k2 p1 p2 [k3 [k4 k5 k6 ...]]).
+OPENCV_DISTORTION_LENGTHS = (0, 4, 5, 8, 12, 14)
 
 
 @dataclass(frozen=True)
@@ -49,14 +51,33 @@ def now() -> str:
     return dt.datetime.now(dt.UTC).replace(microsecond=0).isoformat().replace("+00:00", "Z")
 
 
+def check_output_file(path: Path) -> None:
+    """Refuse an output path that cannot be written, before any work is done."""
+    path = Path(path)
+    if path.is_dir():
+        raise InvalidInputError(f"--out {path}: is a directory; give a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InvalidInputError(
+            f"--out {path}: cannot create its folder ({exc.strerror})"
+        ) from None
+    if not os.access(path.parent, os.W_OK):
+        raise InvalidInputError(f"--out {path}: its folder is not writable")
+
+
 def write_yaml(path: Path, document: dict[str, Any]) -> None:
     """Write atomically: a temporary file in the same directory, then a rename."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    check_output_file(path)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise InvalidInputError(f"{path}: cannot be written ({exc.strerror})") from None
     try:
         with os.fdopen(fd, "w") as handle:
             yaml.safe_dump(document, handle, sort_keys=False)
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -102,14 +123,24 @@ def load_intrinsics(path: Path, image_size: tuple[int, int] | None = None) -> In
     doc = _read(path, "intrinsics")
     size = _size(doc, path, image_size)
     K = _matrix(doc, "camera_matrix", (3, 3), path)
-    if K[0, 0] <= 0 or K[1, 1] <= 0 or abs(K[0, 1]) > 1e-9 or list(K[2]) != [0.0, 0.0, 1.0]:
+    pinhole = abs(K[0, 1]) < 1e-9 and abs(K[1, 0]) < 1e-9 and list(K[2]) == [0.0, 0.0, 1.0]
+    if not (1 <= K[0, 0] <= 1e5 and 1 <= K[1, 1] <= 1e5) or not pinhole:
         raise ConfigError(
-            f"{path}: camera_matrix is not a pinhole matrix [[fx,0,cx],[0,fy,cy],[0,0,1]]"
+            f"{path}: camera_matrix is not [[fx,0,cx],[0,fy,cy],[0,0,1]] with fx, fy of 1-1e5 px"
         )
+    if not (0 <= K[0, 2] < size[0] and 0 <= K[1, 2] < size[1]):
+        raise ConfigError(f"{path}: the principal point ({K[0, 2]}, {K[1, 2]}) is off the image")
     distortion = doc.get("distortion", [])
     if not isinstance(distortion, list) or not all(_finite(v) for v in distortion):
         raise ConfigError(f"{path}: distortion must be a list of numbers")
+    if len(distortion) not in OPENCV_DISTORTION_LENGTHS:
+        raise ConfigError(
+            f"{path}: {len(distortion)} distortion coefficients; OpenCV's model takes "
+            f"{', '.join(map(str, OPENCV_DISTORTION_LENGTHS))}"
+        )
     model = doc.get("distortion_model", "brown_conrady")
+    if model not in ("none", "brown_conrady"):
+        raise ConfigError(f"{path}: distortion_model {model!r}; files hold OpenCV's brown_conrady")
     intrinsics = Intrinsics(
         width=size[0],
         height=size[1],

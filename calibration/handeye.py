@@ -35,6 +35,8 @@ METHODS = {
 MIN_VIEWS = 4
 #: A refinement ending below this reprojection RMS (px) has converged.
 GOOD_FIT_PX = 1.0
+#: A result worse than this (px) is refused, not saved.
+MAX_FIT_PX = 2.0
 #: Relative rotations whose axes all lie within this of one another count as one axis.
 ONE_AXIS_DEG = 5.0
 Setup = Literal["eye_in_hand", "eye_to_hand"]
@@ -174,6 +176,11 @@ def solve_handeye(
     if not fits:
         raise InvalidInputError("hand-eye: no OpenCV method gave a starting point; vary the poses")
     X, Y, rms, start_method = min(fits, key=lambda f: f[2])
+    if rms > MAX_FIT_PX:
+        raise InvalidInputError(
+            f"hand-eye did not fit: {rms:.1f} px reprojection error (> {MAX_FIT_PX} px); check "
+            "the board spec, that the board stayed put, and the intrinsics"
+        )
     residuals = _consistency(views, setup, X, Y)
     residuals.update(
         reprojection_rms_px=rms,
@@ -231,7 +238,9 @@ def _refine(
         axis=0,
     )
     Y0[:3, :3] = Rotation.from_matrix(Y0[:3, :3]).as_matrix()  # the nearest rotation
-    flip = np.diag([1.0, -1.0, -1.0])  # a board face-up on the table: its z points down
+    # A board lying flat: its z is down (OpenCV's usual corner order) or up (the mirrored order);
+    # the side comes from the first estimate.
+    flip = np.diag([1.0, -1.0, -1.0]) if Y0[2, 2] < 0 else np.eye(3)
 
     def unpack(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         X = _matrix(params[:3], params[3:6])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,22 +59,31 @@ def calibrate_intrinsics(
         raise InvalidInputError("no images to calibrate from")
     detections: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     rejected: dict[str, str] = {}
-    size: tuple[int, int] | None = None
-    for path in _progress(paths, progress):
-        name = Path(path).name
-        gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    images = {}
+    for path in paths:
+        gray = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE) if Path(path).is_file() else None
         if gray is None:
-            rejected[name] = "not a readable image"
-            continue
+            rejected[Path(path).name] = "not a readable image"
+        else:
+            images[Path(path).name] = gray
+    if not images:
+        raise InvalidInputError(f"none of the {len(paths)} files is a readable image")
+    sizes = Counter((g.shape[1], g.shape[0]) for g in images.values())
+    size = sizes.most_common(1)[0][0]  # the camera's: the most common size
+    for name, gray in _progress(images.items(), progress):
         shape = (gray.shape[1], gray.shape[0])
-        if size is None:
-            size = shape
-        elif shape != size:
+        if shape != size:
             rejected[name] = f"size {shape[0]}x{shape[1]} differs from {size[0]}x{size[1]}"
             continue
         found = board.detect(gray)
         if isinstance(found, str):
             rejected[name] = found
+            continue
+        same = next(
+            (n for n, (_, img) in detections.items() if _same_view(img, found.image_points)), None
+        )
+        if same is not None:
+            rejected[name] = f"the same view as {same}"
             continue
         detections[name] = (found.object_points, found.image_points)
     if len(detections) < MIN_IMAGES:
@@ -103,9 +113,14 @@ def calibrate_intrinsics(
     return IntrinsicsResult(intrinsics, float(rms), per_image, rejected)
 
 
-def _progress(paths: Sequence[Path], enabled: bool):  # noqa: ANN202
+def _same_view(a: np.ndarray, b: np.ndarray) -> bool:
+    """Two detections whose corners are within a pixel on average: one view taken twice."""
+    return a.shape == b.shape and float(np.linalg.norm(a - b, axis=1).mean()) < 1.0
+
+
+def _progress(items, enabled: bool):  # noqa: ANN001, ANN202
     if not enabled:
-        return paths
+        return items
     from tqdm import tqdm
 
-    return tqdm(paths, desc="detecting the board", unit="image")
+    return tqdm(list(items), desc="detecting the board", unit="image")

@@ -45,6 +45,11 @@ class PerceptionConfig:
     size: int = MASK_SIZE
 
     def __post_init__(self) -> None:
+        if not (0 < self.min_height < self.max_height <= 2.0):
+            raise InvalidInputError(
+                f"heights: needs 0 < min_height ({self.min_height}) < max_height "
+                f"({self.max_height}) <= 2 m"
+            )
         x0, x1, y0, y1 = self.workspace
         if not (x0 < x1 and y0 < y1) or not all(math.isfinite(v) for v in self.workspace):
             raise InvalidInputError(
@@ -121,26 +126,32 @@ def perceive(
                 "is the camera pose right?"
             )
         normal, offset, inlier_fraction = fit_plane(sample[in_box], config.plane_distance)
+        _check_table(normal, offset, T_world_camera)
         T_world_table = table_frame(normal, offset)
     else:
         inlier_fraction = float("nan")
     points = dense_points(depth, intrinsics, np.linalg.inv(T_world_table) @ T_world_camera)
     x, y, z = points[..., 0], points[..., 1], points[..., 2]
     with np.errstate(invalid="ignore"):
-        keep = (
-            (z > config.min_height) & (z < config.max_height)
-            & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
-        )  # fmt: skip
-    pixel_index = np.flatnonzero(keep)
-    candidates = points.reshape(-1, 3)[pixel_index]
-    mask = _clean(_rasterise(candidates[:, :2], config), config)
-    cells = _cells(candidates[:, :2], config)
-    inside = ((cells >= 0) & (cells < config.size)).all(axis=1)
+        in_box = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z < config.max_height)
+        keep = in_box & (z > config.min_height)
+    seen_index = np.flatnonzero(in_box)
+    seen = points.reshape(-1, 3)[seen_index]
+    seen_cells = _flat_cells(seen[:, :2], config)
+    high = keep.reshape(-1)[seen_index]
+    pixel_index, candidates, cells = seen_index[high], seen[high], seen_cells[high]
+    mask = _clean(_rasterise(cells, seen_cells, config), config)
+    inside = cells >= 0
     on_object = np.zeros(len(candidates), bool)
-    on_object[inside] = mask[cells[inside, 0], cells[inside, 1]] > 0
+    on_object[inside] = mask.reshape(-1)[cells[inside]] > 0
     heights = np.zeros(depth.size, np.float32)
     heights[pixel_index[on_object]] = candidates[on_object, 2]
     mask_image = _image_mask(heights.reshape(depth.shape), config)
+    border = np.concatenate([mask_image[0], mask_image[-1], mask_image[:, 0], mask_image[:, -1]])
+    if border.any():
+        raise InvalidInputError(
+            "the object is cut off by the edge of the camera's view: move the camera or the object"
+        )
     object_pixel = on_object
     pose, extent = mask_pose(mask, config.metres_per_pixel, config.centre)
     return Perception(
@@ -156,6 +167,25 @@ def perceive(
     )
 
 
+#: The table may tilt this much from the world's horizontal (the world is the robot's base).
+MAX_TABLE_TILT_DEG = 20.0
+
+
+def _check_table(normal: np.ndarray, offset: float, T_world_camera: np.ndarray) -> None:
+    """Refuse a plane that cannot be the table under this camera (a wrong or inverted pose)."""
+    tilt = math.degrees(math.acos(min(1.0, abs(float(normal[2])))))
+    if tilt > MAX_TABLE_TILT_DEG:
+        raise InvalidInputError(
+            f"the dominant plane is tilted {tilt:.0f}° from the world's horizontal: is the camera "
+            "pose T_world_camera (not its inverse), with the world's z up?"
+        )
+    if float(normal @ T_world_camera[:3, 3]) + offset <= 0:
+        raise InvalidInputError(
+            "the camera is below the table plane: is the camera pose T_world_camera, not its "
+            "inverse?"
+        )
+
+
 def _cells(xy: np.ndarray, config: PerceptionConfig) -> np.ndarray:
     """(row, col) of the mask cell containing each table point (may lie outside the mask)."""
     cx, cy = config.centre
@@ -165,12 +195,26 @@ def _cells(xy: np.ndarray, config: PerceptionConfig) -> np.ndarray:
     return np.stack([row, col], axis=1)
 
 
-def _rasterise(xy: np.ndarray, config: PerceptionConfig) -> np.ndarray:
+def _flat_cells(xy: np.ndarray, config: PerceptionConfig) -> np.ndarray:
+    """row * size + col of each point's mask cell; -1 outside the mask."""
     cells = _cells(xy, config)
-    ok = (cells >= 0).all(1) & (cells < config.size).all(1)
-    flat = cells[ok, 0] * config.size + cells[ok, 1]
-    counts = np.bincount(flat, minlength=config.size * config.size)
-    return (counts.reshape(config.size, config.size) > 0).astype(np.uint8)
+    ok = ((cells >= 0) & (cells < config.size)).all(axis=1)
+    return np.where(ok, cells[:, 0] * config.size + cells[:, 1], -1)
+
+
+def _counts(flat: np.ndarray, config: PerceptionConfig) -> np.ndarray:
+    n = config.size * config.size
+    return np.bincount(flat[flat >= 0], minlength=n).reshape(config.size, config.size)
+
+
+def _rasterise(
+    object_cells: np.ndarray, seen_cells: np.ndarray, config: PerceptionConfig
+) -> np.ndarray:
+    """A cell is the object's when most of the points seen in it are (an unbiased edge: a cell
+    the object only grazes is mostly table); a cell without table points (occluded) counts as
+    the object's as soon as it has object points."""
+    on_object, seen = _counts(object_cells, config), _counts(seen_cells, config)
+    return ((on_object > 0) & (2 * on_object >= seen)).astype(np.uint8)
 
 
 def _clean(raw: np.ndarray, config: PerceptionConfig) -> np.ndarray:
@@ -202,7 +246,7 @@ def _clean(raw: np.ndarray, config: PerceptionConfig) -> np.ndarray:
             f"{config.join_gap * 100:.1f} cm apart); pushbot pushes one at a time"
         )
     body = cv2.morphologyEx(
-        body, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+        body, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
     )
     body = _fill_holes(body)
     if _touches_edge(body, config):

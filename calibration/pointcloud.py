@@ -25,6 +25,11 @@ def ray_map(intrinsics: Intrinsics) -> np.ndarray:
     )
     if k.distortion_model == "none" or not any(k.distortion):
         rays = np.stack([(cols - k.cx) / k.fx, (rows - k.cy) / k.fy], axis=-1)
+    elif k.distortion_model != "brown_conrady":
+        raise InvalidInputError(
+            f"distortion model {k.distortion_model!r} with non-zero coefficients is not supported;"
+            " calibrate the intrinsics (OpenCV's brown_conrady)"
+        )
     else:
         pixels = np.stack([cols, rows], axis=-1).reshape(-1, 1, 2)
         rays = cv2.undistortPoints(pixels, k.matrix(), np.array(k.distortion)).reshape(
@@ -37,7 +42,8 @@ def ray_map(intrinsics: Intrinsics) -> np.ndarray:
 
 def check_depth(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     """A depth image as (H, W) float32 metres, or a clear refusal."""
-    depth = np.asarray(depth)
+    if not isinstance(depth, np.ndarray):
+        raise InvalidInputError(f"depth must be a numpy array, got {type(depth).__name__}")
     if depth.ndim == 3 and depth.shape[2] == 1:
         depth = depth[:, :, 0]
     if depth.ndim != 2:
@@ -55,6 +61,11 @@ def check_depth(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
         raise InvalidInputError(
             f"the depth frame is empty: {valid.mean() * 100:.1f}% of its pixels are finite and > 0"
         )
+    median = float(np.median(depth[valid]))
+    if median > 20.0:
+        raise InvalidInputError(
+            f"depth values look like millimetres (median {median:.0f}); give metres"
+        )
     return depth
 
 
@@ -62,13 +73,24 @@ def dense_points(
     depth: np.ndarray, intrinsics: Intrinsics, T_frame_camera: np.ndarray, stride: int = 1
 ) -> np.ndarray:
     """(H, W, 3) points of every `stride`-th pixel in a frame; NaN where there is no depth."""
-    rays = ray_map(intrinsics)[::stride, ::stride]
+    rays = _homogeneous_rays(intrinsics)[::stride, ::stride]
     z = depth[::stride, ::stride]
     z = np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32)
     R = T_frame_camera[:3, :3].astype(np.float32)
-    t = T_frame_camera[:3, 3].astype(np.float32)
-    directions = rays[..., 0:1] * R[:, 0] + rays[..., 1:2] * R[:, 1] + R[:, 2]
-    return directions * z[..., None] + t
+    points = rays @ R.T  # one small matrix product per pixel (BLAS)
+    points *= z[..., None]
+    points += T_frame_camera[:3, 3].astype(np.float32)
+    return points
+
+
+@lru_cache(maxsize=8)
+def _homogeneous_rays(intrinsics: Intrinsics) -> np.ndarray:
+    """(H, W, 3): (x/z, y/z, 1) of every pixel."""
+    rays = ray_map(intrinsics)
+    out = np.ones((*rays.shape[:2], 3), np.float32)
+    out[..., :2] = rays
+    out.setflags(write=False)
+    return out
 
 
 def fit_plane(

@@ -14,18 +14,28 @@ import math
 import cv2
 import numpy as np
 
+from hardware.errors import InvalidInputError
+
 #: Rotations whose overlap is within this of the best count as equally good (symmetry).
-TIE = 0.02
+TIE = 0.03
 COARSE_STEP_DEG = 2.0
+SMOOTHING_PX = 1.0
+#: Below this overlap the new mask is not the tracked object (or perception failed).
+MIN_OVERLAP = 0.7
 FINE_STEP_DEG = 0.25
 
 
 def _centred(mask: np.ndarray, side: int) -> np.ndarray:
-    """The mask as float32 in a `side` x `side` window with its centroid at the window centre."""
+    """The mask, smoothed, as float32 in a `side` x `side` window centred on its centroid.
+
+    Smoothing first makes every rotation lose as little to interpolation as every other: on the
+    raw pixels, turns by multiples of 90° stay sharp and outscore the true rotation.
+    """
     rows, cols = np.nonzero(mask)
     centre = (side - 1) / 2.0
     shift = np.float32([[1, 0, centre - cols.mean()], [0, 1, centre - rows.mean()]])
-    return cv2.warpAffine(mask.astype(np.float32), shift, (side, side), flags=cv2.INTER_LINEAR)
+    smooth = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), SMOOTHING_PX)
+    return cv2.warpAffine(smooth, shift, (side, side), flags=cv2.INTER_LINEAR)
 
 
 def _overlap(a: np.ndarray, b: np.ndarray) -> float:
@@ -43,12 +53,19 @@ def rotation_candidates(previous: np.ndarray, current: np.ndarray) -> list[tuple
     before, after = _centred(previous, side), _centred(current, side)
     centre = ((side - 1) / 2.0, (side - 1) / 2.0)
 
-    def score(delta_deg: float) -> float:
+    def turn(image: np.ndarray, delta_deg: float) -> np.ndarray:
         # Row 0 is the +y edge, so OpenCV's counter-clockwise-on-screen is counter-clockwise
         # in the table frame too.
-        turn = cv2.getRotationMatrix2D(centre, delta_deg, 1.0)
-        turned = cv2.warpAffine(before, turn, (side, side), flags=cv2.INTER_LINEAR)
-        return _overlap(turned, after)
+        matrix = cv2.getRotationMatrix2D(centre, delta_deg, 1.0)
+        return cv2.warpAffine(image, matrix, (side, side), flags=cv2.INTER_LINEAR)
+
+    def score(delta_deg: float) -> float:
+        return _overlap(turn(before, delta_deg), after)
+
+    def interpolation_loss(delta_deg: float) -> float:
+        """What turning by this angle alone costs the overlap (none at multiples of 90°): half
+        of a turn there and back."""
+        return (1.0 - _overlap(turn(turn(before, delta_deg), -delta_deg), before)) / 2
 
     coarse = np.arange(-180.0, 180.0, COARSE_STEP_DEG)
     scores = np.array([score(d) for d in coarse])
@@ -67,7 +84,9 @@ def rotation_candidates(previous: np.ndarray, current: np.ndarray) -> list[tuple
             candidates.append((float(fine[k] + offset * FINE_STEP_DEG), peak))
         else:
             candidates.append((float(fine[k]), fine_scores[k]))
-    # one per basin: neighbouring coarse starts refine to the same rotation
+    # scores made comparable across angles, then one per basin (neighbouring coarse starts
+    # refine to the same rotation)
+    candidates = [(d, s + interpolation_loss(d)) for d, s in candidates]
     distinct: list[tuple[float, float]] = []
     for d, s in sorted(candidates, key=lambda c: -c[1]):
         if all(abs((d - e + 180.0) % 360.0 - 180.0) > 2 * COARSE_STEP_DEG for e, _ in distinct):
@@ -108,5 +127,11 @@ class RotationTracker:
             theta = self.reference_theta + delta
             theta += 2 * math.pi * round((previous - theta) / (2 * math.pi))  # nearest turn
             options.append((abs(theta - previous), theta, overlap))
-        _, self.theta, self.last_overlap = min(options)
+        _, theta, overlap = min(options)
+        if overlap < MIN_OVERLAP:
+            raise InvalidInputError(
+                f"the object's new mask matches the tracked one by {overlap:.2f} (IoU) at best: "
+                "is it the same object, seen whole?"
+            )
+        self.theta, self.last_overlap = theta, overlap
         return self.theta

@@ -52,15 +52,32 @@ def register(cmds: Subparsers, formatter: type) -> None:
 
 def _handeye(args: argparse.Namespace) -> int:
     from calibration.board import Board
-    from calibration.files import HandEyeCalibration, load_intrinsics, now, save_handeye
+    from calibration.files import (
+        HandEyeCalibration,
+        check_output_file,
+        load_intrinsics,
+        now,
+        save_handeye,
+    )
     from calibration.handeye import angle_deg, collect_views, solve_handeye, viewing_poses
     from pushbot.rig import build_rig
 
     if not 4 <= args.poses <= 100:
         raise InvalidInputError("--poses must be within 4..100")
+    if not 0 <= args.seed < 2**32:
+        raise InvalidInputError("--seed must be within 0..2^32-1")
+    if not 0 <= args.board_thickness <= 0.05:  # also refuses nan
+        raise InvalidInputError("--board-thickness must be within 0..0.05 m")
     board = Board.parse(args.board)
-    rig = build_rig(args.config)
-    setup = "eye_in_hand" if rig.config.camera.mount == "arm" else "eye_to_hand"
+    check_output_file(args.out)
+    rig = build_rig(args.config, use_handeye=False)  # the file may be the one being made
+    if rig.config.camera.mount != "arm":
+        raise InvalidInputError(
+            "calibrate handeye does eye in hand (camera.mount: arm). Eye to hand needs the board "
+            "held by the tool and tool rotations about more than one axis, which an xArm 5 "
+            "cannot make; calibration.handeye.solve_handeye solves it for arms that can"
+        )
+    setup = "eye_in_hand"
     with rig:
         size = (rig.config.camera.width, rig.config.camera.height)
         intrinsics = load_intrinsics(args.intrinsics, size).intrinsics if args.intrinsics else None

@@ -114,10 +114,11 @@ def register(
 
 def _calibrate_intrinsics(args: argparse.Namespace) -> int:
     from calibration.board import Board
-    from calibration.files import save_intrinsics
+    from calibration.files import check_output_file, save_intrinsics
     from calibration.intrinsics import calibrate_intrinsics
 
     board = Board.parse(args.board)
+    check_output_file(args.out)
     paths = sorted(Path(p) for p in glob.glob(args.images))
     if not paths:
         raise InvalidInputError(f"no files match {args.images!r}")
@@ -153,16 +154,22 @@ def _perceive(args: argparse.Namespace) -> int:
         intrinsics = load_intrinsics(args.intrinsics, image_size=(width, height)).intrinsics
     else:
         fx, fy, cx, cy = args.K
-        if not (fx > 0 and fy > 0 and 0 <= cx < width and 0 <= cy < height):
+        finite = all(math.isfinite(v) for v in args.K)
+        if not (
+            finite and 1 <= fx <= 1e5 and 1 <= fy <= 1e5 and 0 <= cx < width and 0 <= cy < height
+        ):
             raise InvalidInputError(
-                f"--K {args.K}: needs fx, fy > 0 and the principal point inside the "
+                f"--K {args.K}: needs fx, fy of 1-1e5 px and the principal point inside the "
                 f"{width}x{height} depth image"
             )
         intrinsics = Intrinsics(width, height, fx, fy, cx, cy)
     T_world_camera = load_pose(args.camera_pose)
     workspace = tuple(args.workspace) if args.workspace else _default_workspace(T_world_camera)
+    _check_output_dir(args.out)
     colour = None
     if args.color is not None:
+        if not args.color.is_file():
+            raise InvalidInputError(f"--color {args.color}: no such file")
         colour = cv2.imread(str(args.color), cv2.IMREAD_COLOR)
         if colour is None:
             raise InvalidInputError(f"{args.color}: not a readable image")
@@ -180,7 +187,6 @@ def _perceive(args: argparse.Namespace) -> int:
         result.pose[2] = tracker.update(result.mask_topdown, float(result.pose[2]))
         result.stats["registration_overlap"] = tracker.last_overlap
     summary = result.summary() | {"workspace_m": list(workspace)}
-    args.out.mkdir(parents=True, exist_ok=True)
     outputs = {
         "mask_topdown.png": lambda p: cv2.imwrite(p, result.mask_topdown * 255),
         "mask_image.png": lambda p: cv2.imwrite(p, result.mask_image),
@@ -188,8 +194,7 @@ def _perceive(args: argparse.Namespace) -> int:
     }
     if colour is not None:
         outputs["overlay.png"] = lambda p: cv2.imwrite(p, _overlay(colour, result.mask_image))
-    for name, write in outputs.items():
-        _atomic(args.out / name, write)
+    _write_all(args.out, outputs)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -205,8 +210,10 @@ def _load_depth(path: Path) -> np.ndarray:
         depth = np.load(path, allow_pickle=False)
     except FileNotFoundError:
         raise InvalidInputError(f"{path}: no such depth file") from None
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, EOFError) as exc:
         raise InvalidInputError(f"{path}: not a .npy depth array ({exc})") from None
+    if not isinstance(depth, np.ndarray):
+        raise InvalidInputError(f"{path}: not a .npy array (an .npz archive?); save one array")
     if depth.ndim == 3 and depth.shape[2] == 1:
         depth = depth[:, :, 0]
     if depth.ndim != 2:
@@ -229,6 +236,8 @@ def _default_workspace(T_world_camera: np.ndarray) -> tuple[float, float, float,
 def _load_previous(directory: Path) -> tuple[np.ndarray, float]:
     import cv2
 
+    if not (directory / "mask_topdown.png").is_file():
+        raise InvalidInputError(f"--previous {directory}: no mask_topdown.png there")
     mask = cv2.imread(str(directory / "mask_topdown.png"), cv2.IMREAD_GRAYSCALE)
     try:
         theta = json.loads((directory / "object.json").read_text())["pose"]["theta_deg"]
@@ -249,16 +258,49 @@ def _overlay(colour: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return out
 
 
-def _atomic(path: Path, write) -> None:  # noqa: ANN001
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
+def _check_output_dir(out: Path) -> None:
+    """Refuse an --out that cannot hold the outputs, before any work is done."""
+    if out.exists() and not out.is_dir():
+        raise InvalidInputError(f"--out {out}: exists and is not a directory")
     try:
-        if write(tmp) is False:
-            raise InvalidInputError(f"{path}: could not be written")
-        os.replace(tmp, path)
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InvalidInputError(f"--out {out}: cannot be created ({exc.strerror})") from None
+    if not os.access(out, os.W_OK):
+        raise InvalidInputError(f"--out {out}: is not writable")
+
+
+PERCEIVE_OUTPUTS = ("mask_topdown.png", "mask_image.png", "object.json", "overlay.png")
+
+
+def _write_all(out: Path, outputs: dict) -> None:
+    """Every output to a temporary file first, then all renamed into place; a stale output of
+    an earlier run that this one does not write (overlay.png without --color) is removed."""
+    written: dict[Path, str] = {}
+    try:
+        for name, write in outputs.items():
+            target = out / name
+            if target.is_dir():
+                raise InvalidInputError(f"{target}: is a directory")
+            fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{target.stem}.", suffix=target.suffix)
+            os.close(fd)
+            written[target] = tmp
+            if write(tmp) is False:
+                raise InvalidInputError(f"{target}: could not be written")
+            os.chmod(tmp, 0o644)
+    except OSError as exc:
+        for tmp in written.values():
+            Path(tmp).unlink(missing_ok=True)
+        raise InvalidInputError(f"--out {out}: cannot write ({exc.strerror})") from None
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        for tmp in written.values():
+            Path(tmp).unlink(missing_ok=True)
         raise
+    for target, tmp in written.items():
+        os.replace(tmp, target)
+    for name in PERCEIVE_OUTPUTS:
+        if name not in outputs:
+            (out / name).unlink(missing_ok=True)
 
 
 def _evaluate(args: argparse.Namespace) -> int:

@@ -56,8 +56,9 @@ class Rig:
         self.disconnect()
 
 
-def build_rig(config: RigConfig | Path | str) -> Rig:
-    """Instantiate the configured drivers (nothing connects yet)."""
+def build_rig(config: RigConfig | Path | str, use_handeye: bool = True) -> Rig:
+    """Instantiate the configured drivers (nothing connects yet); `use_handeye=False` ignores
+    camera.handeye (for the calibration that makes it)."""
     if not isinstance(config, RigConfig):
         config = load_rig_config(Path(config))
     scene = None
@@ -80,7 +81,7 @@ def build_rig(config: RigConfig | Path | str) -> Rig:
     else:  # pragma: no cover - load_rig_config admits only the registered types
         raise TypeError(config.pusher)
     pusher = SafePusher(driver, config.safety)
-    provider = camera_pose_provider(config, pusher)
+    provider = camera_pose_provider(config, pusher, use_handeye)
     camera: DepthSource
     if isinstance(config.camera, SimCameraConfig):
         from sim_backend.sim_camera import SimDepthCamera
@@ -113,9 +114,11 @@ def mount_transform(config: RigConfig) -> np.ndarray:
     return calibration.transform
 
 
-def camera_pose_provider(config: RigConfig, pusher: Pusher):
+def camera_pose_provider(config: RigConfig, pusher: Pusher, use_handeye: bool = True):
     """T_base_camera at capture: tool pose x T_tool_camera on the arm, or the fixed pose."""
-    T_mount_camera = mount_transform(config)
+    T_mount_camera = (
+        mount_transform(config) if use_handeye else config.camera.T_mount_camera.matrix()
+    )
     if config.camera.mount == "fixed":
         return lambda: T_mount_camera.copy()
 

@@ -133,6 +133,42 @@ def test_calibration_files_are_validated(tmp_path):
         load_handeye(path)
 
 
+def test_intrinsics_files_must_hold_a_usable_model(tmp_path):
+    good = {"kind": "intrinsics", "format_version": 1, "image_size": [640, 480],
+            "camera_matrix": [[525, 0, 319.5], [0, 525, 239.5], [0, 0, 1]],
+            "distortion": [0.1, -0.2, 0.0, 0.0, 0.05]}  # fmt: skip
+    path = tmp_path / "k.yaml"
+    path.write_text(yaml.safe_dump(good))
+    assert load_intrinsics(path).intrinsics.distortion[0] == 0.1
+    cases = [
+        ({"distortion": [0.1, 0.2, 0.3]}, "3 distortion coefficients"),
+        ({"camera_matrix": [[525, 0, 5000], [0, 525, 239.5], [0, 0, 1]]}, "off the image"),
+        ({"camera_matrix": [[1e-300, 0, 319.5], [0, 525, 239.5], [0, 0, 1]]}, "fx, fy of 1-1e5"),
+        ({"camera_matrix": [[525, 0, 319.5], [3, 525, 239.5], [0, 0, 1]]}, "is not"),
+        ({"distortion_model": "kannala_brandt4"}, "distortion_model 'kannala_brandt4'"),
+    ]
+    for change, message in cases:
+        path.write_text(yaml.safe_dump(good | change))
+        with pytest.raises(ConfigError, match=message):
+            load_intrinsics(path)
+
+
+def test_repeated_views_and_a_minority_size_are_rejected(tmp_path):
+    one = cv2.imread(str(CHESS / "left01.jpg"), cv2.IMREAD_GRAYSCALE)
+    for i in range(4):
+        cv2.imwrite(str(tmp_path / f"same{i}.png"), one)
+    big = cv2.resize(cv2.imread(str(CHESS / "left02.jpg"), cv2.IMREAD_GRAYSCALE), (1280, 1024))
+    cv2.imwrite(str(tmp_path / "a_big.png"), big)  # sorts first; its size is the odd one out
+    for name in ("left03.jpg", "left04.jpg", "left05.jpg"):
+        shutil.copy(CHESS / name, tmp_path / name)
+    result = calibrate_intrinsics(sorted(tmp_path.iterdir()), Board.parse("chessboard:9x6:0.025"))
+    assert result.rejected["a_big.png"].startswith("size 1280x1024 differs from 640x512")
+    assert [result.rejected[f"same{i}.png"] for i in (1, 2, 3)] == [
+        "the same view as same0.png"
+    ] * 3
+    assert len(result.per_image_px) == 4
+
+
 def test_camera_pose_files(tmp_path):
     tf = load_pose(REAL / "tabletop_depth" / "primesense.tf")
     text = tmp_path / "pose.txt"

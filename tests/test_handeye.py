@@ -98,6 +98,43 @@ def test_one_axis_motion_needs_the_board_height():
         solve_handeye(views[:3], K, "eye_in_hand", "park", board_height=0.002)
 
 
+def test_a_mirrored_board_frame_and_a_bad_fit(tmp_path):
+    X = np.eye(4)
+    X[:3, :3] = Rotation.from_euler("z", 90, degrees=True).as_matrix()
+    X[:3, 3] = [0.07, 0.0, -0.10]
+    Y = np.eye(4)  # the board's z up: the corner order mirrored
+    Y[:3, 3] = [0.3, -0.05, 0.002]
+    views = synthetic_views("eye_in_hand", X, Y, one_axis=True, noise=0.1)
+    result = solve_handeye(views, K, "eye_in_hand", "daniilidis", board_height=0.002)
+    assert np.linalg.norm(result.transform[:3, 3] - X[:3, 3]) < 0.002
+    # the corners of one view assigned to the wrong arm pose: no mount fits all views
+    broken = list(views)
+    broken[3] = BoardView(views[7].T_base_tool, views[3].detection, views[3].T_camera_board, 0.1)
+    broken[7] = BoardView(views[3].T_base_tool, views[7].detection, views[7].T_camera_board, 0.1)
+    with pytest.raises(InvalidInputError, match="hand-eye did not fit"):
+        solve_handeye(broken, K, "eye_in_hand", "daniilidis", board_height=0.002)
+
+
+def test_the_command_refuses_eye_to_hand_and_bad_values(tmp_path, capsys):
+    import yaml
+
+    doc = yaml.safe_load(SIM.read_text())
+    doc["camera"]["mount"] = "fixed"
+    (tmp_path / "fixed.yaml").write_text(yaml.safe_dump(doc))
+    out = tmp_path / "he.yaml"
+    assert main(["calibrate", "handeye", "--config", str(tmp_path / "fixed.yaml"), "--out",
+                 str(out)]) == 2  # fmt: skip
+    assert "Eye to hand needs the board held by the tool" in capsys.readouterr().err
+    for extra, message in ((["--board-thickness", "nan"], "--board-thickness"),
+                           (["--seed", "-1"], "--seed"), (["--poses", "2"], "--poses"),
+                           (["--board", "chessboard:2x2:0.02"], "3 to 60")):  # fmt: skip
+        assert main(["calibrate", "handeye", "--config", str(SIM), "--out", str(out), *extra]) == 2
+        assert message in capsys.readouterr().err
+    assert main(["calibrate", "handeye", "--config", str(SIM), "--out", str(tmp_path)]) == 2
+    assert "is a directory" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_the_rig_uses_a_handeye_file_named_in_its_config(tmp_path):
     import yaml
 

@@ -73,6 +73,7 @@ def test_simulated_frame_topdown_mask_and_pose(sim_frame, world_offset):
     truth = footprint(pose, shift, config)
     iou = (result.mask_topdown & truth).sum() / (result.mask_topdown | truth).sum()
     assert iou > 0.9
+    assert 0.95 < result.mask_topdown.sum() / truth.sum() < 1.08  # no systematic growth
     true_pose, _ = mask_pose(truth, 0.003, config.centre)
     assert np.linalg.norm(result.pose[:2] - true_pose[:2]) < 0.003
     assert abs(math.remainder(result.pose[2] - true_pose[2], math.pi)) < math.radians(2)
@@ -114,6 +115,52 @@ def test_none_several_and_edge_objects_are_refused():
     depth, T = flat_scene([(200, 240, 0, 60)])  # at x = -0.3 m: beyond the workspace's edge
     with pytest.raises(InvalidInputError, match="touches the workspace edge"):
         perceive(depth, K, T, config)
+
+
+def test_bad_poses_heights_and_units_are_refused():
+    depth, T = flat_scene([(200, 240, 300, 340)])
+    config = PerceptionConfig((-0.25, 0.25, -0.2, 0.2))
+    with pytest.raises(InvalidInputError, match="camera is below the table plane"):
+        flipped = T.copy()
+        flipped[:3, 3] = [0.0, 0.0, -0.5]
+        flipped[:3, :3] = np.diag([1.0, 1.0, 1.0])
+        perceive(depth, K, flipped, config)
+    with pytest.raises(InvalidInputError, match="tilted 90°"):
+        sideways = T.copy()
+        sideways[:3, :3] = Rotation.from_euler("y", 90, degrees=True).as_matrix()
+        sideways[:3, 3] = [-0.5, 0.0, 0.0]
+        perceive(depth, K, sideways, PerceptionConfig((-0.3, 0.3, -0.3, 0.3)))
+    with pytest.raises(InvalidInputError, match="look like millimetres"):
+        perceive(depth * 1000, K, T, config)
+    for low, high in ((0.0, 0.3), (-1.0, 0.3), (0.05, 0.01), (float("nan"), 0.3)):
+        with pytest.raises(InvalidInputError, match="min_height"):
+            PerceptionConfig(min_height=low, max_height=high)
+
+
+def test_an_object_cut_off_by_the_image_edge_is_refused():
+    depth, T = flat_scene([(200, 240, 600, 640)])  # runs off the image's right edge
+    with pytest.raises(InvalidInputError, match="cut off by the edge of the camera's view"):
+        perceive(depth, K, T, PerceptionConfig((-0.33, 0.33, -0.25, 0.25)))
+
+
+def test_a_write_failure_leaves_the_old_outputs_and_no_new_ones(tmp_path, capsys):
+    out = tmp_path / "out"
+    args = ["perceive", "--depth", str(REAL / "depth_2.npy"), "--K", "525", "525", "319.5",
+            "239.5", "--camera-pose", str(REAL / "primesense.tf"), "--workspace", "0.24", "0.62",
+            "-0.3", "0.3", "--out", str(out)]  # fmt: skip
+    assert main([*args, "--color", str(REAL / "color_2.png")]) == 0
+    assert (out / "overlay.png").exists()
+    assert main(args) == 0  # without --color: the stale overlay goes
+    assert not (out / "overlay.png").exists()
+    (out / "mask_image.png").unlink()
+    (out / "mask_image.png").mkdir()  # an output that cannot be written
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    capsys.readouterr()
+    assert main(args) == 2
+    assert "mask_image.png: is a directory" in capsys.readouterr().err
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before  # nothing replaced
+    assert main([*args[:-1], str(out / "object.json")]) == 2  # --out is a file
+    assert "exists and is not a directory" in capsys.readouterr().err
 
 
 def test_bad_frames_via_the_cli_leave_nothing_behind(tmp_path, capsys):
@@ -160,6 +207,34 @@ def test_perceive_cli_on_a_real_frame(tmp_path, capsys):
     again = json.loads(capsys.readouterr().out)
     assert again["pose"]["theta_deg"] == pytest.approx(report["pose"]["theta_deg"], abs=0.3)
     assert again["registration_overlap"] > 0.95
+
+
+@pytest.mark.parametrize("name", ["triangle_eq_8", "square_9"])
+def test_rotation_tracking_of_3_and_4_fold_shapes_through_perception(name):
+    """Rendered, noisy frames of a shape turned 20° per push (its symmetries repeat every
+    120° or 90°, so the masks alone are ambiguous)."""
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[:3, 3] = [0.42, 0.0, 0.5]
+    config = PerceptionConfig((0.12, 0.72, -0.3, 0.3))
+    tracker = RotationTracker()
+    for k in range(8):
+        yaw = 5.0 + 20.0 * k
+        scene = SimScene(SceneConfig(shape=name, pose=(0.40 + 0.005 * k, 0.01, yaw)))
+        camera_config = SimCameraConfig(mount="fixed", depth_noise_at_1m=0.001, dropout=0.005)
+        with SimDepthCamera(scene, camera_config, lambda: T) as camera:
+            frame = camera.read()
+        scene.close()
+        result = perceive(frame.depth, frame.intrinsics, T, config)
+        tracked = tracker.update(result.mask_topdown, math.radians(yaw) if k == 0 else 0.0)
+        assert math.degrees(tracked) == pytest.approx(yaw, abs=1.5), k
+
+
+def test_tracking_refuses_another_object():
+    tracker = RotationTracker()
+    tracker.update(rasterize_polygon(get_shape("l_shape_18x8").vertices, 0.003, 224), 0.0)
+    with pytest.raises(InvalidInputError, match="is it the same object"):
+        tracker.update(rasterize_polygon(get_shape("circle_7").vertices, 0.003, 224), 0.0)
 
 
 def test_rotation_is_tracked_continuously_through_half_turns():
