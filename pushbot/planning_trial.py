@@ -1,0 +1,212 @@
+"""One planning trial: 12 prior pushes, the affordance map, then greedy pushes to the target.
+
+The trial talks to a `Table`: something that shows the object (mask, pose) and pushes it. `SimTable`
+is the fast stand-in used by the evaluation: the dataset's pybullet push physics with exact masks.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from hardware.errors import InvalidInputError, SimulationError
+from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
+from pushbot.affordance import AffordancePredictor, make_actions
+from pushbot.planner import (
+    DEFAULT_CONFIG,
+    AffordanceMap,
+    PlannerConfig,
+    PlannerKind,
+    build_map,
+    choose,
+    mask_contour,
+    rotation,
+    set_outcomes,
+)
+from pushbot.representation import centroid_displacement
+from sim_backend.bullet import p
+from sim_backend.geometry import perimeter_points, rasterize_polygon, transform_points
+from sim_backend.physics import DATASET_SETTINGS, PushWorld, wrap_angle
+from sim_backend.properties import ObjectProperties
+
+PUSH_LENGTH_M = 0.03
+#: A simulated object tilted more than this has tipped over.
+MAX_TILT_DEG = 10.0
+PLANNERS = ("proposed", "baseline", "oracle")
+
+
+@dataclass(frozen=True)
+class View:
+    """What the table shows: a top-down mask centred on `centre` and the centroid pose."""
+
+    mask: np.ndarray
+    centre: tuple[float, float]
+    pose: np.ndarray  # (x, y, θ) of the mask centroid, table frame
+
+
+class Table(Protocol):
+    def observe(self) -> View: ...
+
+    def push(
+        self, contact: np.ndarray, normal: np.ndarray, angle: float, length: float
+    ) -> None: ...
+
+
+class SimTable:
+    """The dataset's push physics with exact masks (perfect perception)."""
+
+    def __init__(self, vertices: np.ndarray, props: ObjectProperties, pose: np.ndarray) -> None:
+        self.vertices = np.asarray(vertices, dtype=float)
+        self.props = props
+        self.world = PushWorld(DATASET_SETTINGS)
+        self.world.load_object(self.vertices, props)
+        self.world.set_pose(np.asarray(pose, dtype=float))
+        self.world.settle()
+
+    def observe(self) -> View:
+        pose = self.world.pose()
+        centre = (float(pose[0]), float(pose[1]))
+        mask = rasterize_polygon(
+            transform_points(self.vertices, pose), METRES_PER_PIXEL, MASK_SIZE, centre
+        )
+        rows, cols = np.nonzero(mask)
+        x = centre[0] + (cols.mean() + 0.5 - MASK_SIZE / 2) * METRES_PER_PIXEL
+        y = centre[1] - (rows.mean() + 0.5 - MASK_SIZE / 2) * METRES_PER_PIXEL
+        return View(mask, centre, np.array([x, y, pose[2]]))
+
+    def push(self, contact: np.ndarray, normal: np.ndarray, angle: float, length: float) -> None:
+        pose = self.world.pose()
+        R_back = rotation(-float(pose[2]))
+        self.world.push(R_back @ (contact - pose[:2]), R_back @ normal, angle, length)
+        tilt = self.tilt_deg()
+        if tilt > MAX_TILT_DEG:
+            raise SimulationError(
+                f"the object tipped over ({tilt:.0f}° from flat): planar pushing no longer holds"
+            )
+
+    def tilt_deg(self) -> float:
+        """How far the object's top is from facing up."""
+        w = self.world
+        _, quaternion = p.getBasePositionAndOrientation(w.body, physicsClientId=w.client)
+        up = np.array(p.getMatrixFromQuaternion(quaternion)).reshape(3, 3)[:, 2]
+        return math.degrees(math.acos(max(-1.0, min(1.0, float(up[2])))))
+
+    def true_outcomes(self, amap: AffordanceMap, view: View) -> np.ndarray:
+        """What each of the map's actions really does (the oracle): centroid motion in the
+        object's axes and dθ, each pushed from rest on a copy of the object."""
+        pose = self.world.pose()
+        offset = rotation(-float(pose[2])) @ (view.pose[:2] - pose[:2])  # centroid, object frame
+        outcomes = []
+        with PushWorld(DATASET_SETTINGS) as world:
+            world.load_object(self.vertices, self.props)
+            for i in range(len(amap.angles)):
+                out = world.push_from_rest(
+                    0.0, amap.contacts[i] + offset, amap.normals[i], float(amap.angles[i]),
+                    PUSH_LENGTH_M,
+                )  # fmt: skip
+                outcomes.append(out.delta)
+        return centroid_displacement(np.asarray(outcomes), offset)
+
+    def close(self) -> None:
+        self.world.close()
+
+
+@dataclass
+class TrialResult:
+    success: bool
+    pushes: int
+    accumulated_movement_m: float
+    final_distance_m: float
+    path: list[list[float]] = field(default_factory=list)  # (x, y, θ) after each push
+
+
+def collect_priors(
+    table: Table, rng: np.random.Generator, count: int = 12
+) -> dict[str, np.ndarray]:
+    """`count` pushes at random contour points, directions U(-60°, 60°) from the normal, 3 cm,
+    expressed in the frame of the object as it is after the last one (the map's pose)."""
+    records = []
+    for _ in range(count):
+        before = table.observe()
+        polygon = mask_contour(before.mask, METRES_PER_PIXEL, before.centre)
+        contact, normal = perimeter_points(polygon, rng.uniform(0, 1, 1))
+        angle = math.radians(rng.uniform(-60.0, 60.0))
+        actions = make_actions(contact, normal, np.array([angle]), PUSH_LENGTH_M)
+        table.push(contact[0], normal[0], angle, PUSH_LENGTH_M)
+        after = table.observe()
+        records.append((before.pose, actions.starts[0], actions.ends[0], after.pose))
+    reference = table.observe()
+    starts, ends, outcomes = [], [], []
+    for before, start, end, after in records:
+        # the same push, relative to the object, on the object as the reference view shows it
+        turn = float(reference.pose[2] - before[2])
+        R = rotation(turn)
+        starts.append(reference.pose[:2] + R @ (start - before[:2]))
+        ends.append(reference.pose[:2] + R @ (end - before[:2]))
+        outcomes.append([*(R @ (after[:2] - before[:2])), wrap_angle(float(after[2] - before[2]))])
+    return {"view": reference, "starts": np.array(starts), "ends": np.array(ends),
+            "outcomes": np.array(outcomes)}  # fmt: skip
+
+
+def run_trial(
+    table: Table,
+    predictor: AffordancePredictor,
+    target: np.ndarray,
+    rng: np.random.Generator,
+    kind: str = "proposed",
+    config: PlannerConfig = DEFAULT_CONFIG,
+    update_priors: bool = False,
+) -> TrialResult:
+    """Priors, the map, then push until within `threshold_m` of `target` or `max_steps` pushes.
+
+    `kind`: "proposed" (Eq. 6), "baseline" (its first term only), or "oracle": the proposed
+    cost on the simulator's true outcome of every action (a `SimTable` only) with no
+    uncertainty, the upper bound for any model. `update_priors` adds each executed push to the
+    priors and refreshes the map (beyond the paper).
+    """
+    if kind not in PLANNERS:
+        raise InvalidInputError(f"unknown planner {kind!r}; one of {', '.join(PLANNERS)}")
+    priors = collect_priors(table, rng)
+    view: View = priors["view"]
+    centre = np.asarray(view.centre)
+    # the predictor's frame is centred on the mask: shift everything by the mask's centre
+    predictor.set_object(view.mask, METRES_PER_PIXEL, priors["starts"] - centre,
+                         priors["ends"] - centre, priors["outcomes"])  # fmt: skip
+    amap = build_map(predictor, view.mask, METRES_PER_PIXEL, view.centre, view.pose, config)
+    if kind == "oracle":
+        if not isinstance(table, SimTable):
+            raise InvalidInputError("the oracle planner needs the simulator's table")
+        set_outcomes(amap, table.true_outcomes(amap, view), np.zeros_like(amap.mean), config)
+    cost_kind: PlannerKind = "baseline" if kind == "baseline" else "proposed"
+    starts, ends, outcomes = priors["starts"] - centre, priors["ends"] - centre, priors["outcomes"]
+    target = np.asarray(target, dtype=float)
+    pose, moved, path = view.pose, 0.0, []
+    for step in range(config.max_steps + 1):
+        distance = float(np.linalg.norm(pose[:2] - target))
+        if distance < config.threshold_m:
+            return TrialResult(True, step, moved, distance, path)
+        if step == config.max_steps:
+            break
+        index = choose(amap, pose, target, rng, cost_kind, config)
+        contact, normal, angle = amap.world(index, pose)
+        table.push(contact, normal, angle, PUSH_LENGTH_M)
+        new = table.observe().pose
+        moved += float(np.linalg.norm(new[:2] - pose[:2]))
+        turn = wrap_angle(float(new[2] - pose[2]))
+        if update_priors and kind != "oracle":
+            # the executed action, relative to the object, is the map's action `index`; its
+            # outcome turned into the map's axes
+            back = rotation(amap.theta - float(pose[2]))
+            starts, ends = (
+                np.vstack([starts, amap.starts[index]]),
+                np.vstack([ends, amap.ends[index]]),
+            )
+            outcomes = np.vstack([outcomes, [*(back @ (new[:2] - pose[:2])), turn]])
+            predictor.set_object(view.mask, METRES_PER_PIXEL, starts, ends, outcomes)
+            set_outcomes(amap, *predictor.predict(amap.starts, amap.ends), config, table_axes=True)
+        pose = np.array([new[0], new[1], pose[2] + turn])
+        path.append([float(v) for v in pose])
+    return TrialResult(False, config.max_steps, moved, distance, path)

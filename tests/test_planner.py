@@ -1,0 +1,135 @@
+"""The planner of §4.3: the cost of Eqs. 6-9, efficient actions, sampling, and whole trials in
+the pybullet stand-in with the shipped checkpoint."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hardware.errors import InvalidInputError, SimulationError
+from pushbot.affordance import AffordancePredictor
+from pushbot.planner import (
+    AffordanceMap,
+    PlannerConfig,
+    choose,
+    costs,
+    efficient_actions,
+    mask_contour,
+)
+from pushbot.planning_trial import SimTable, run_trial
+from sim_backend.geometry import rasterize_polygon
+from sim_backend.properties import draw_configurations
+from sim_backend.shapes import get_shape
+
+
+def hand_made_map(mean: list[list[float]], std: list[list[float]] | None = None) -> AffordanceMap:
+    n = len(mean)
+    contacts = np.array([[0.01 * i, -0.05] for i in range(n)])
+    normals = np.tile([0.0, 1.0], (n, 1))
+    amap = AffordanceMap(contacts, normals, np.zeros(n), np.array(mean, float),
+                         np.array(std or [[0.001, 0.001, 0.01]] * n, float), np.arange(n),
+                         np.zeros((n, 2)), np.zeros((n, 2)))  # fmt: skip
+    return amap
+
+
+def test_cost_is_eq_6_with_eqs_7_to_9():
+    amap = hand_made_map([[0.02, 0.0, 0.0], [0.0, 0.02, 0.3], [0.014, 0.014, -0.2]])
+    pose, target = np.array([0.0, 0.0, 0.0]), np.array([0.1, 0.0])
+    phi = costs(amap, pose, target)
+    v_p = amap.mean[:, :2]
+    mean_translation = np.linalg.norm(v_p, axis=1).mean()
+    best = 0  # Eq. 7: the action most along the required displacement
+    for i in range(3):
+        v_d_after = target - v_p[i]  # Eq. 8
+        c, s = math.cos(amap.mean[i, 2]), math.sin(amap.mean[i, 2])
+        v_p_after = np.array([[c, -s], [s, c]]) @ v_p[best]  # Eq. 9
+        cosine = v_d_after @ v_p_after / np.linalg.norm(v_d_after) / np.linalg.norm(v_p_after)
+        assert phi[i] == pytest.approx(np.linalg.norm(v_d_after) / mean_translation - cosine)
+    baseline = costs(amap, pose, target, "baseline")
+    assert baseline == pytest.approx(np.linalg.norm(target - v_p, axis=1) / mean_translation)
+    assert int(np.argmin(phi)) == 0  # pushing straight at the target, without turning, wins
+
+
+def test_predictions_turn_with_the_object():
+    amap = hand_made_map([[0.02, 0.0, 0.0], [0.0, 0.02, 0.0]])
+    target = np.array([0.0, 0.1])
+    # turned by 90°, the object's +x push now moves it along table +y: action 0 is best
+    assert int(np.argmin(costs(amap, np.array([0.0, 0.0, math.pi / 2]), target))) == 0
+    assert int(np.argmin(costs(amap, np.array([0.0, 0.0, 0.0]), target))) == 1
+
+
+def test_efficient_actions_rank_and_suppress_duplicates():
+    mean = [[0.03, 0.0, 0.0], [0.029, 0.0, 0.0], [0.001, 0.0, 0.0], [0.02, 0.0, 0.0]]
+    std = [[0.002, 0.002, 0.01], [0.001, 0.001, 0.01], [0.001, 0.001, 0.01], [0.004, 0.004, 0.01]]
+    amap = hand_made_map(mean, std)
+    amap.contacts[1] = amap.contacts[0] + [0.002, 0.0]  # a near-duplicate of action 0
+    amap.contacts[3] = [0.1, -0.05]
+    kept = efficient_actions(amap, PlannerConfig(candidates=3))
+    # top 3 by translation: 0, 1, 3; by uncertainty 1 first; 0 is 1's duplicate
+    assert list(kept) == [1, 3]
+
+
+def test_choose_samples_from_the_top_k_and_favours_certainty():
+    mean = [[0.02, 0.0, 0.0]] * 6 + [[-0.02, 0.0, 0.0]] * 4
+    std = [[0.001, 0.001, 0.01]] * 3 + [[0.004, 0.004, 0.01]] * 3 + [[0.001, 0.001, 0.01]] * 4
+    amap = hand_made_map(mean, std)
+    rng = np.random.default_rng(0)
+    picks = [choose(amap, np.zeros(3), np.array([0.1, 0.0]), rng) for _ in range(2000)]
+    assert set(picks) <= set(range(6))  # never the 4 pushing away
+    certain = sum(p < 3 for p in picks)
+    assert certain > 1200  # the three certain ones are chosen more often
+
+
+def test_mask_contour_is_counter_clockwise_on_the_outline():
+    vertices = get_shape("l_shape_18x8").vertices + [0.1, -0.05]
+    mask = rasterize_polygon(vertices, 0.003, 224, (0.1, -0.05))
+    polygon = mask_contour(mask, 0.003, (0.1, -0.05))
+    x, y = polygon[:, 0], polygon[:, 1]
+    area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
+    assert area > 0 and area == pytest.approx(mask.sum() * 0.003**2, rel=0.1)
+    low, high = vertices.min(axis=0) - 0.003, vertices.max(axis=0) + 0.003
+    assert np.all(polygon >= low) and np.all(polygon <= high)
+
+
+@pytest.fixture(scope="module")
+def predictor():
+    return AffordancePredictor.from_checkpoint()
+
+
+@pytest.mark.parametrize(("kind", "update"), [("proposed", False), ("baseline", False),
+                                              ("proposed", True)])  # fmt: skip
+def test_a_planning_trial_in_the_simulator_reaches_its_target(predictor, kind, update):
+    shape = get_shape("rect_10x8")
+    props = draw_configurations(shape.vertices, shape.name, 0)[2]
+    table = SimTable(shape.vertices, props, np.array([0.0, 0.0, 0.3]))
+    rng = np.random.default_rng(1)
+    target = np.array([0.3 * math.cos(2.0), 0.3 * math.sin(2.0)])  # 300 mm away
+    result = run_trial(table, predictor, target, rng, kind, update_priors=update)
+    final = table.observe().pose
+    table.close()
+    assert result.success and 1 <= result.pushes <= 14
+    assert np.linalg.norm(final[:2] - target) < 0.03  # measured on the table, not believed
+    assert result.accumulated_movement_m > 0.2 and len(result.path) == result.pushes
+
+
+def test_an_object_that_tips_over_ends_the_trial(predictor):
+    shape = get_shape("rect_10x8")
+    props = draw_configurations(shape.vertices, shape.name, 0)[0]  # light, CoM far off-centre
+    table = SimTable(shape.vertices, props, np.array([0.0, 0.0, 0.3]))
+    with pytest.raises(SimulationError, match="tipped over"):
+        run_trial(table, predictor, np.array([-0.12, 0.27]), np.random.default_rng(3))
+    assert table.tilt_deg() > 10
+    table.close()
+
+
+def test_the_oracle_plans_on_true_outcomes(predictor):
+    shape = get_shape("rect_18x5")
+    props = draw_configurations(shape.vertices, shape.name, 1)[0]
+    table = SimTable(shape.vertices, props, np.array([0.0, 0.0, 0.0]))
+    result = run_trial(table, predictor, np.array([0.0, 0.3]), np.random.default_rng(0), "oracle")
+    table.close()
+    assert result.success and result.pushes <= 14
+    with pytest.raises(InvalidInputError, match="unknown planner"):
+        run_trial(table, predictor, np.zeros(2), np.random.default_rng(0), "magic")
