@@ -133,11 +133,12 @@ def _parser() -> argparse.ArgumentParser:
     bsim.add_argument("--json", action="store_true")
     bsim.set_defaults(run=_bench_sim)
 
-    from pushbot import cli_hw, cli_model, cli_perception
+    from pushbot import cli_hw, cli_model, cli_perception, cli_planning
 
     evaluate_cmds = cli_model.register(groups, bench_cmds, _Formatter)
     cli_hw.register(groups, _Formatter)
     cli_perception.register(groups, bench_cmds, evaluate_cmds, _Formatter)
+    cli_planning.register(evaluate_cmds, bench_cmds, _Formatter)
     return top
 
 

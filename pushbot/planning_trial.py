@@ -7,6 +7,7 @@ is the fast stand-in used by the evaluation: the dataset's pybullet push physics
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -154,13 +155,15 @@ def collect_priors(
 def run_trial(
     table: Table,
     predictor: AffordancePredictor,
-    target: np.ndarray,
+    target: np.ndarray | Callable[[np.ndarray], np.ndarray],
     rng: np.random.Generator,
     kind: str = "proposed",
     config: PlannerConfig = DEFAULT_CONFIG,
     update_priors: bool = False,
 ) -> TrialResult:
     """Priors, the map, then push until within `threshold_m` of `target` or `max_steps` pushes.
+
+    `target` is a table position, or a function of the object's pose once the priors are done.
 
     `kind`: "proposed" (Eq. 6), "baseline" (its first term only), or "oracle": the proposed
     cost on the simulator's true outcome of every action (a `SimTable` only) with no
@@ -182,7 +185,7 @@ def run_trial(
         set_outcomes(amap, table.true_outcomes(amap, view), np.zeros_like(amap.mean), config)
     cost_kind: PlannerKind = "baseline" if kind == "baseline" else "proposed"
     starts, ends, outcomes = priors["starts"] - centre, priors["ends"] - centre, priors["outcomes"]
-    target = np.asarray(target, dtype=float)
+    target = np.asarray(target(view.pose) if callable(target) else target, dtype=float)
     pose, moved, path = view.pose, 0.0, []
     for step in range(config.max_steps + 1):
         distance = float(np.linalg.norm(pose[:2] - target))
