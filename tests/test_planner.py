@@ -133,3 +133,27 @@ def test_the_oracle_plans_on_true_outcomes(predictor):
     assert result.success and result.pushes <= 14
     with pytest.raises(InvalidInputError, match="unknown planner"):
         run_trial(table, predictor, np.zeros(2), np.random.default_rng(0), "magic")
+
+
+def test_a_trial_through_the_rigs_hardware_interfaces(predictor):
+    """Priors and pushes through the safety layer on the simulated arm, poses from the eye-in-hand
+    camera and perception: the object really ends within 3 cm of its target."""
+    from pathlib import Path
+
+    from pushbot.planning_trial import RigTable
+    from pushbot.rig import build_rig
+
+    rig = build_rig(Path(__file__).resolve().parents[1] / "configs" / "sim.yaml")
+    targets = []
+    with rig:
+        table = RigTable(rig)
+
+        def target(pose: np.ndarray) -> np.ndarray:
+            targets.append(pose[:2] + np.array([0.05, 0.05]))
+            return targets[-1]
+
+        result = run_trial(table, predictor, target, np.random.default_rng(0))
+        truth = rig.scene.object_pose()
+        centroid = truth[:2]  # rect_10x8: its centroid is its reference point
+    assert result.success
+    assert np.linalg.norm(centroid - targets[0]) < 0.03 + 0.003  # + perception's error
