@@ -33,7 +33,8 @@ def register(evaluate_cmds: Subparsers, bench_cmds: Subparsers, formatter: type)
         "--workers 2 --json runs/planning.json --markdown runs/planning.md --plot runs/fig15.png",
     )
     plan.add_argument("--planners", default="proposed,baseline,oracle")
-    plan.add_argument("--objects", help="test, all, or NAME,NAME,... (default: test)")
+    plan.add_argument("--objects", help="planning (the paper's 10), test, all, or NAME,NAME,... "
+                      "(default: planning)")  # fmt: skip
     plan.add_argument("--polygon", type=Path, action="append", default=[],
                       help="a polygon file's object (repeatable)")  # fmt: skip
     plan.add_argument("--configs", type=int, default=2, help="property configurations per object")
@@ -80,7 +81,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             "needs 0.05 <= --distance <= 1 m and 5 mm <= --threshold < distance"
         )
     polygons = [load_polygon_file(p) for p in args.polygon]
-    spec = args.objects if args.objects is not None else (None if polygons else "test")
+    spec = args.objects if args.objects is not None else (None if polygons else "planning")
     shapes = (select_shapes(spec) if spec else []) + polygons
     planners = tuple(p for p in args.planners.split(",") if p)
     protocol = with_config(

@@ -83,8 +83,10 @@ def _run(args: tuple[Protocol, tuple[int, int, int]]) -> dict[str, Any]:
             )  # fmt: skip
             results[planner] = {"success": result.success, "pushes": result.pushes,
                                 "movement": result.accumulated_movement_m,
+                                "final_distance_m": result.final_distance_m,
+                                "tipped_while_planning": result.tipped,
                                 "tipped": False}  # fmt: skip
-        except SimulationError:
+        except SimulationError:  # during the priors: the same for every planner, excluded
             results[planner] = {"tipped": True}
         finally:
             table.close()

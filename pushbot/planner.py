@@ -13,6 +13,7 @@ from typing import Literal
 
 import cv2
 import numpy as np
+from shapely.geometry import Polygon
 
 from hardware.errors import InvalidInputError
 from hardware.topdown import pixel_to_world
@@ -57,6 +58,11 @@ def mask_contour(
     polygon = pixel_to_world(
         outline[:, ::-1].astype(float), metres_per_pixel, mask.shape[0], centre
     )
+    # the outline runs through the boundary pixels' centres: the object's edge is half a pixel
+    # further out (otherwise pushes would start up to ~2 mm inside it)
+    grown = Polygon(polygon).buffer(metres_per_pixel / 2, join_style="mitre", mitre_limit=2.0)
+    if isinstance(grown, Polygon) and not grown.is_empty:
+        polygon = np.asarray(grown.exterior.coords)[:-1]
     x, y = polygon[:, 0], polygon[:, 1]
     if np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) < 0:  # clockwise: reverse
         polygon = polygon[::-1]

@@ -123,6 +123,8 @@ class TrialResult:
     accumulated_movement_m: float
     final_distance_m: float
     path: list[list[float]] = field(default_factory=list)  # (x, y, θ) after each push
+    #: The planner's own push tipped the object over (a failure, not an excused trial).
+    tipped: bool = False
 
 
 def collect_priors(
@@ -196,7 +198,10 @@ def run_trial(
             break
         index = choose(amap, pose, target, rng, cost_kind, config)
         contact, normal, angle = amap.world(index, pose)
-        table.push(contact, normal, angle, PUSH_LENGTH_M)
+        try:
+            table.push(contact, normal, angle, PUSH_LENGTH_M)
+        except SimulationError:  # tipped by the planner's push: the trial fails
+            return TrialResult(False, config.max_steps, moved, distance, path, tipped=True)
         new = table.observe().pose
         moved += float(np.linalg.norm(new[:2] - pose[:2]))
         turn = wrap_angle(float(new[2] - pose[2]))
