@@ -141,16 +141,7 @@ def load_intrinsics(path: Path, image_size: tuple[int, int] | None = None) -> In
     model = doc.get("distortion_model", "brown_conrady")
     if model not in ("none", "brown_conrady"):
         raise ConfigError(f"{path}: distortion_model {model!r}; files hold OpenCV's brown_conrady")
-    intrinsics = Intrinsics(
-        width=size[0],
-        height=size[1],
-        fx=float(K[0, 0]),
-        fy=float(K[1, 1]),
-        cx=float(K[0, 2]),
-        cy=float(K[1, 2]),
-        distortion_model=str(model),
-        distortion=tuple(float(v) for v in distortion),
-    )
+    intrinsics = Intrinsics.from_matrix(K, size, model, distortion)
     return IntrinsicsCalibration(
         intrinsics,
         str(doc.get("method", "")),

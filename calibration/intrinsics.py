@@ -100,16 +100,7 @@ def calibrate_intrinsics(
     for name, obj, img, r, t in zip(names, object_points, image_points, rvecs, tvecs, strict=True):
         projected, _ = cv2.projectPoints(obj, r, t, K, dist)
         per_image[name] = float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - img) ** 2, 1))))
-    intrinsics = Intrinsics(
-        width=size[0],
-        height=size[1],
-        fx=float(K[0, 0]),
-        fy=float(K[1, 1]),
-        cx=float(K[0, 2]),
-        cy=float(K[1, 2]),
-        distortion_model="brown_conrady",
-        distortion=tuple(float(v) for v in dist.ravel()[:5]),
-    )
+    intrinsics = Intrinsics.from_matrix(K, size, "brown_conrady", dist.ravel()[:5])
     return IntrinsicsResult(intrinsics, float(rms), per_image, rejected)
 
 

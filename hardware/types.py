@@ -37,6 +37,26 @@ class Intrinsics:
         """The 3x3 camera matrix K."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
+    @classmethod
+    def from_matrix(
+        cls,
+        K: np.ndarray,
+        size: tuple[int, int],
+        distortion_model: str = "brown_conrady",
+        distortion: tuple[float, ...] | list[float] | np.ndarray = (),
+    ) -> Intrinsics:
+        """From a camera matrix K and the image size (width, height)."""
+        return cls(
+            width=int(size[0]),
+            height=int(size[1]),
+            fx=float(K[0, 0]),
+            fy=float(K[1, 1]),
+            cx=float(K[0, 2]),
+            cy=float(K[1, 2]),
+            distortion_model=str(distortion_model),
+            distortion=tuple(float(v) for v in np.ravel(distortion)),
+        )
+
 
 @dataclass(frozen=True)
 class Frame:

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -70,6 +68,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         with_config,
     )
     from sim_backend.shapes import load_polygon_file, select_shapes
+    from sim_backend.simpush import atomic_write
 
     counts = {"--configs": args.configs, "--targets": args.targets,
               "--max-steps": args.max_steps, "--workers": args.workers}  # fmt: skip
@@ -103,23 +102,14 @@ def _evaluate(args: argparse.Namespace) -> int:
         load_checkpoint(args.checkpoint)  # refuse a bad file before any trial runs
     report = evaluate_planning(protocol, workers=args.workers, progress=True)
     if args.json_out:
-        _atomic_text(args.json_out, json.dumps(report, indent=2))
+        atomic_write(args.json_out, lambda p: Path(p).write_text(json.dumps(report, indent=2)))
     if args.markdown:
-        _atomic_text(args.markdown, markdown_table(report))
+        atomic_write(args.markdown, lambda p: Path(p).write_text(markdown_table(report)))
     if args.plot:
         args.plot.parent.mkdir(parents=True, exist_ok=True)
         movement_plot(report, args.plot)
     print(markdown_table(report), end="")
     return 0
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as handle:
-        handle.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
 
 
 def _bench(args: argparse.Namespace) -> int:
