@@ -17,8 +17,6 @@ from typing import Literal
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
 from calibration.board import Board, Detection
 from hardware.errors import InvalidInputError
@@ -62,6 +60,8 @@ class HandEyeResult:
 
 
 def _matrix(rotvec: np.ndarray, t: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation  # scipy loads in 0.4 s: only when solving
+
     T = np.eye(4)
     T[:3, :3] = Rotation.from_rotvec(rotvec).as_matrix()
     T[:3, 3] = t
@@ -124,6 +124,8 @@ def collect_views(
 
 def rotation_axes_spread(motions: Sequence[np.ndarray]) -> float:
     """The largest angle (deg) between the rotation axes of the relative motions."""
+    from scipy.spatial.transform import Rotation
+
     axes = []
     for T in motions:
         rotvec = Rotation.from_matrix(T[:3, :3]).as_rotvec()
@@ -227,6 +229,9 @@ def _refine(
     X0: np.ndarray,
     board_height: float | None,
 ) -> tuple[np.ndarray, np.ndarray, float]:
+    from scipy.optimize import least_squares
+    from scipy.spatial.transform import Rotation
+
     K, dist = intrinsics.matrix(), np.array(intrinsics.distortion, dtype=float)
     Y0 = np.mean(
         [

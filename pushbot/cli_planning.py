@@ -16,7 +16,7 @@ Subparsers = Any  # argparse's private _SubParsersAction
 
 
 def register(evaluate_cmds: Subparsers, bench_cmds: Subparsers, formatter: type) -> None:
-    from pushbot.evaluate_planning import PLANNER_NAMES
+    from pushbot.model_catalogue import PLANNER_NAMES
 
     plan = evaluate_cmds.add_parser(
         "planning",

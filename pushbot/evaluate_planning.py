@@ -19,12 +19,10 @@ from typing import Any
 import numpy as np
 
 from hardware.errors import InvalidInputError, SimulationError
+from pushbot.model_catalogue import PLANNER_NAMES
 from pushbot.planner import DEFAULT_CONFIG, PlannerConfig
 from sim_backend.properties import draw_configurations
 from sim_backend.shapes import Shape
-
-PLANNER_NAMES = ("proposed", "baseline", "oracle", "proposed_update")
-LONG_NARROW = ("rect_18x5", "ellipse_16x9", "arrow_16x9")
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The registered models' names and one-line summaries, without importing torch (for the CLI)."""
+"""The registered models' and planners' names, without importing torch (for the CLI)."""
 
 from __future__ import annotations
 
@@ -12,3 +12,8 @@ TRAINABLE_SUMMARIES: dict[str, str] = {
 }
 REFERENCE_NAMES = ("knn", "prior_mean")
 ALL_MODEL_NAMES = (*TRAINABLE_SUMMARIES, *REFERENCE_NAMES)
+
+#: The planners of a trial (pushbot.planning_trial), and the evaluation's extra variant: the
+#: proposed planner with its priors updated after every push.
+PLANNERS = ("proposed", "baseline", "oracle")
+PLANNER_NAMES = (*PLANNERS, "proposed_update")

@@ -17,6 +17,7 @@ from hardware.errors import InvalidInputError, SimulationError
 from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
 from hardware.types import PushCommand, ToolPose
 from pushbot.affordance import AffordancePredictor, make_actions
+from pushbot.model_catalogue import PLANNERS
 from pushbot.planner import (
     DEFAULT_CONFIG,
     AffordanceMap,
@@ -37,7 +38,6 @@ from sim_backend.properties import ObjectProperties
 PUSH_LENGTH_M = 0.03
 #: A simulated object tilted more than this has tipped over.
 MAX_TILT_DEG = 10.0
-PLANNERS = ("proposed", "baseline", "oracle")
 
 
 @dataclass(frozen=True)
