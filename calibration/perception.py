@@ -152,7 +152,6 @@ def perceive(
         raise InvalidInputError(
             "the object is cut off by the edge of the camera's view: move the camera or the object"
         )
-    object_pixel = on_object
     pose, extent = mask_pose(mask, config.metres_per_pixel, config.centre)
     return Perception(
         mask_topdown=mask,
@@ -163,7 +162,7 @@ def perceive(
         T_world_table=T_world_table,
         centre=config.centre,
         metres_per_pixel=config.metres_per_pixel,
-        stats={"object_points": int(object_pixel.sum()), "plane_inlier_fraction": inlier_fraction},
+        stats={"object_points": int(on_object.sum()), "plane_inlier_fraction": inlier_fraction},
     )
 
 

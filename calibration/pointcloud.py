@@ -40,21 +40,27 @@ def ray_map(intrinsics: Intrinsics) -> np.ndarray:
     return rays
 
 
-def check_depth(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
-    """A depth image as (H, W) float32 metres, or a clear refusal."""
+def depth_image(depth: object) -> np.ndarray:
+    """A float (H, W) array from (H, W) or (H, W, 1), or a clear refusal."""
     if not isinstance(depth, np.ndarray):
         raise InvalidInputError(f"depth must be a numpy array, got {type(depth).__name__}")
     if depth.ndim == 3 and depth.shape[2] == 1:
         depth = depth[:, :, 0]
     if depth.ndim != 2:
-        raise InvalidInputError(f"depth must be an (H, W) image, got shape {depth.shape}")
+        raise InvalidInputError(f"depth must be (H, W) or (H, W, 1), got shape {depth.shape}")
+    if not np.issubdtype(depth.dtype, np.floating):
+        raise InvalidInputError(f"depth must be float metres, got {depth.dtype}")
+    return depth
+
+
+def check_depth(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """A depth image as (H, W) float32 metres, or a clear refusal."""
+    depth = depth_image(depth)
     if depth.shape != (intrinsics.height, intrinsics.width):
         raise InvalidInputError(
             f"depth is {depth.shape[1]}x{depth.shape[0]} but the intrinsics are for "
             f"{intrinsics.width}x{intrinsics.height}"
         )
-    if not np.issubdtype(depth.dtype, np.floating):
-        raise InvalidInputError(f"depth must be float metres, got {depth.dtype}")
     depth = depth.astype(np.float32, copy=False)
     valid = np.isfinite(depth) & (depth > 0)
     if valid.mean() < 0.05:

@@ -6,6 +6,7 @@ import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from typing import Any
 
 import numpy as np
 
@@ -137,6 +138,17 @@ class PusherDriver(Pusher):
         #: Pushes started since connect; the primitive's current motion ("approach", "push", ...).
         self.push_count = 0
         self.phase: str | None = None
+
+    #: The driver's config (hardware.config.PusherConfig): its home and travel speed.
+    config: Any
+
+    @property
+    def home_pose(self) -> ToolPose:
+        return self.config.home.pose()
+
+    @property
+    def travel_speed(self) -> float:
+        return self.config.travel_speed
 
     @property
     def estopped(self) -> bool:

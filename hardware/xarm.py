@@ -125,14 +125,6 @@ class XArmPusher(PusherDriver):
     def is_connected(self) -> bool:
         return self._arm is not None and bool(self._arm.connected)
 
-    @property
-    def home_pose(self) -> ToolPose:
-        return self.config.home.pose()
-
-    @property
-    def travel_speed(self) -> float:
-        return self.config.travel_speed
-
     # -- state --
     def tool_pose(self) -> ToolPose:
         self._require_arm()

@@ -214,13 +214,12 @@ def _load_depth(path: Path) -> np.ndarray:
         raise InvalidInputError(f"{path}: not a .npy depth array ({exc})") from None
     if not isinstance(depth, np.ndarray):
         raise InvalidInputError(f"{path}: not a .npy array (an .npz archive?); save one array")
-    if depth.ndim == 3 and depth.shape[2] == 1:
-        depth = depth[:, :, 0]
-    if depth.ndim != 2:
-        raise InvalidInputError(f"{path}: depth must be (H, W) or (H, W, 1), got {depth.shape}")
-    if not np.issubdtype(depth.dtype, np.floating):
-        raise InvalidInputError(f"{path}: depth must be float metres, got {depth.dtype}")
-    return depth
+    from calibration.pointcloud import depth_image
+
+    try:
+        return depth_image(depth)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"{path}: {exc}") from None
 
 
 def _default_workspace(T_world_camera: np.ndarray) -> tuple[float, float, float, float]:

@@ -91,14 +91,6 @@ class SimArmPusher(PusherDriver):
     def is_connected(self) -> bool:
         return self._connected
 
-    @property
-    def home_pose(self) -> ToolPose:
-        return self.config.home.pose()
-
-    @property
-    def travel_speed(self) -> float:
-        return self.config.travel_speed
-
     def tool_pose(self) -> ToolPose:
         """The tip's pose measured by forward kinematics of the arm's joints."""
         with self.scene.lock:

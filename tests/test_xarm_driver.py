@@ -114,8 +114,8 @@ def test_emergency_stop_latches_until_cleared(monkeypatch):
     arm.move_to(ToolPose.pointing_down(0.4, 0.0, 0.1), 0.02)
 
 
-def test_stop_from_another_thread_halts_a_blocking_move(monkeypatch):
-    arm, sdk = connected(monkeypatch, block_moves=True)
+def move_in_background(arm: XArmPusher, sdk) -> tuple[threading.Thread, list[BaseException]]:  # noqa: ANN001
+    """Start a move in another thread and return once the SDK is blocked in it."""
     caught: list[BaseException] = []
 
     def run() -> None:
@@ -128,6 +128,12 @@ def test_stop_from_another_thread_halts_a_blocking_move(monkeypatch):
     worker.start()
     while "set_position" not in sdk.names():
         time.sleep(0.001)
+    return worker, caught
+
+
+def test_stop_from_another_thread_halts_a_blocking_move(monkeypatch):
+    arm, sdk = connected(monkeypatch, block_moves=True)
+    worker, caught = move_in_background(arm, sdk)
     arm.stop()
     worker.join(2.0)
     assert not worker.is_alive()
@@ -140,18 +146,7 @@ def test_stop_from_another_thread_halts_a_blocking_move(monkeypatch):
 
 def test_the_arms_own_estop_button_latches_and_must_be_released(monkeypatch):
     arm, sdk = connected(monkeypatch, block_moves=True)
-    caught: list[BaseException] = []
-
-    def run() -> None:
-        try:
-            arm.move_to(ToolPose.pointing_down(0.4, 0.0, 0.1), 0.02)
-        except BaseException as exc:  # noqa: BLE001 - handed to the test thread
-            caught.append(exc)
-
-    worker = threading.Thread(target=run)
-    worker.start()
-    while "set_position" not in sdk.names():
-        time.sleep(0.001)
+    worker, caught = move_in_background(arm, sdk)
     sdk.press_estop()  # reaches the driver through the SDK's error callback
     worker.join(2.0)
     assert isinstance(caught[0], EmergencyStopError) and arm.estopped
