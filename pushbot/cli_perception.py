@@ -207,6 +207,15 @@ def _perceive(args: argparse.Namespace) -> int:
 
 def _load_depth(path: Path) -> np.ndarray:
     try:
+        with open(path, "rb") as handle:
+            magic = handle.read(6)
+    except FileNotFoundError:
+        raise InvalidInputError(f"{path}: no such depth file") from None
+    except OSError as exc:
+        raise InvalidInputError(f"{path}: cannot be read ({exc.strerror})") from None
+    if magic != b"\x93NUMPY":
+        raise InvalidInputError(f"{path}: not a .npy depth array (save it with numpy.save)")
+    try:
         depth = np.load(path, allow_pickle=False)
     except FileNotFoundError:
         raise InvalidInputError(f"{path}: no such depth file") from None
