@@ -28,9 +28,13 @@ def register(evaluate_cmds: Subparsers, bench_cmds: Subparsers, formatter: type)
         "oracle (the proposed cost on the simulator's true outcomes), proposed_update (adds "
         f"each executed push to the priors). Known: {', '.join(PLANNER_NAMES)}.",
         epilog="example:\n  pushbot evaluate planning --objects test --configs 2 --targets 2 "
-        "--workers 2 --json runs/planning.json --markdown runs/planning.md --plot runs/fig15.png",
+        "--workers 2 --update-priors --json runs/planning.json --markdown runs/planning.md "
+        "--plot runs/fig15.png",
     )
     plan.add_argument("--planners", default="proposed,baseline,oracle")
+    plan.add_argument("--update-priors", action="store_true",
+                      help="also run proposed_update: the proposed planner adding every executed "
+                      "push to its priors and refreshing the map")  # fmt: skip
     plan.add_argument("--objects", help="planning (the paper's 10), test, all, or NAME,NAME,... "
                       "(default: planning)")  # fmt: skip
     plan.add_argument("--polygon", type=Path, action="append", default=[],
@@ -83,6 +87,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     spec = args.objects if args.objects is not None else (None if polygons else "planning")
     shapes = (select_shapes(spec) if spec else []) + polygons
     planners = tuple(p for p in args.planners.split(",") if p)
+    if args.update_priors and "proposed_update" not in planners:
+        planners += ("proposed_update",)
     protocol = with_config(
         Protocol(
             tuple(shapes),

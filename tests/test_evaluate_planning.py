@@ -34,6 +34,13 @@ def test_the_same_seed_gives_the_same_report(tmp_path):
     assert a["planners"] == b["planners"]
 
 
+def test_update_priors_adds_the_updating_planner(tmp_path):
+    out = tmp_path / "p.json"
+    args = "evaluate planning --objects rect_18x5 --configs 1 --targets 1 --planners proposed"
+    assert main([*args.split(), "--update-priors", "--json", str(out)]) == 0
+    assert set(json.loads(out.read_text())["planners"]) == {"proposed", "proposed_update"}
+
+
 def test_a_polygon_alone_is_run_under_its_name(tmp_path):
     polygon = tmp_path / "wedge.yaml"
     polygon.write_text("name: wedge\nvertices: [[-0.05, -0.04], [0.06, -0.04], [-0.05, 0.05]]\n")

@@ -18,7 +18,7 @@ from pushbot.planner import (
     efficient_actions,
     mask_contour,
 )
-from pushbot.planning_trial import SimTable, run_trial
+from pushbot.planning_trial import SimTable, collect_priors, run_trial
 from sim_backend.geometry import rasterize_polygon
 from sim_backend.properties import draw_configurations
 from sim_backend.shapes import get_shape
@@ -112,6 +112,26 @@ def test_a_planning_trial_in_the_simulator_reaches_its_target(predictor, kind, u
     assert result.success and 1 <= result.pushes <= 14
     assert np.linalg.norm(final[:2] - target) < 0.03  # measured on the table, not believed
     assert result.accumulated_movement_m > 0.2 and len(result.path) == result.pushes
+
+
+def test_every_planner_starts_from_the_same_priors_in_the_final_pose_frame():
+    """Same seed, same physics: identical priors, 3 cm pushes with plausible outcomes."""
+    shape = get_shape("rect_18x5")
+    props = draw_configurations(shape.vertices, shape.name, 0)[1]
+    runs = []
+    for _ in range(2):
+        table = SimTable(shape.vertices, props, np.array([0.0, 0.0, 0.4]))
+        runs.append(collect_priors(table, np.random.default_rng(7)))
+        table.close()
+    a, b = runs
+    for key in ("starts", "ends", "outcomes"):
+        assert a[key].shape == (12, 2 if key != "outcomes" else 3)
+        np.testing.assert_allclose(a[key], b[key], atol=1e-9)
+    assert np.allclose(a["view"].pose, b["view"].pose)
+    lengths = np.linalg.norm(a["ends"] - a["starts"], axis=1)
+    assert np.all((lengths > 0.03) & (lengths < 0.033))  # 3 cm pushes (+ the pusher's offset)
+    moved = np.linalg.norm(a["outcomes"][:, :2], axis=1)
+    assert moved.max() < 0.1 and np.median(moved) > 0.005  # the object moved, not flew
 
 
 def test_an_object_that_tips_over_ends_the_trial(predictor):
