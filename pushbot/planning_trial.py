@@ -7,7 +7,7 @@ is the fast stand-in used by the evaluation: the dataset's pybullet push physics
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -25,6 +25,7 @@ from pushbot.planner import (
     PlannerKind,
     build_map,
     choose,
+    costs,
     mask_contour,
     rotation,
     set_outcomes,
@@ -127,32 +128,182 @@ class TrialResult:
     tipped: bool = False
 
 
+@dataclass(frozen=True)
+class PlannedPrior:
+    """One prior push on the object as `view` shows it: a random contour point, a direction
+    U(-60°, 60°) from the inward normal, 3 cm."""
+
+    contact: np.ndarray
+    normal: np.ndarray
+    angle: float
+    start: np.ndarray  # the pusher's path, table frame
+    end: np.ndarray
+
+
+def plan_prior(view: View, rng: np.random.Generator) -> PlannedPrior:
+    polygon = mask_contour(view.mask, METRES_PER_PIXEL, view.centre)
+    contact, normal = perimeter_points(polygon, rng.uniform(0, 1, 1))
+    angle = math.radians(rng.uniform(-60.0, 60.0))
+    actions = make_actions(contact, normal, np.array([angle]), PUSH_LENGTH_M)
+    return PlannedPrior(contact[0], normal[0], angle, actions.starts[0], actions.ends[0])
+
+
+def express_priors(
+    records: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
+    reference: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """(pose before, pusher start, pusher end, pose after) records, each re-expressed on the
+    object as it is at pose `reference`: the predictor's priors (table axes)."""
+    starts, ends, outcomes = [], [], []
+    for before, start, end, after in records:
+        turn = float(reference[2] - before[2])
+        R = rotation(turn)
+        starts.append(reference[:2] + R @ (start - before[:2]))
+        ends.append(reference[:2] + R @ (end - before[:2]))
+        outcomes.append([*(R @ (after[:2] - before[:2])), wrap_angle(float(after[2] - before[2]))])
+    return {"starts": np.array(starts).reshape(-1, 2), "ends": np.array(ends).reshape(-1, 2),
+            "outcomes": np.array(outcomes).reshape(-1, 3)}  # fmt: skip
+
+
 def collect_priors(
     table: Table, rng: np.random.Generator, count: int = 12
 ) -> dict[str, np.ndarray]:
-    """`count` pushes at random contour points, directions U(-60°, 60°) from the normal, 3 cm,
-    expressed in the frame of the object as it is after the last one (the map's pose)."""
+    """`count` prior pushes, expressed in the frame of the object as it is after the last one
+    (the map's pose); "view" is that last view."""
     records = []
     for _ in range(count):
         before = table.observe()
-        polygon = mask_contour(before.mask, METRES_PER_PIXEL, before.centre)
-        contact, normal = perimeter_points(polygon, rng.uniform(0, 1, 1))
-        angle = math.radians(rng.uniform(-60.0, 60.0))
-        actions = make_actions(contact, normal, np.array([angle]), PUSH_LENGTH_M)
-        table.push(contact[0], normal[0], angle, PUSH_LENGTH_M)
+        prior = plan_prior(before, rng)
+        table.push(prior.contact, prior.normal, prior.angle, PUSH_LENGTH_M)
         after = table.observe()
-        records.append((before.pose, actions.starts[0], actions.ends[0], after.pose))
+        records.append((before.pose, prior.start, prior.end, after.pose))
     reference = table.observe()
-    starts, ends, outcomes = [], [], []
-    for before, start, end, after in records:
-        # the same push, relative to the object, on the object as the reference view shows it
-        turn = float(reference.pose[2] - before[2])
-        R = rotation(turn)
-        starts.append(reference.pose[:2] + R @ (start - before[:2]))
-        ends.append(reference.pose[:2] + R @ (end - before[:2]))
-        outcomes.append([*(R @ (after[:2] - before[:2])), wrap_angle(float(after[2] - before[2]))])
-    return {"view": reference, "starts": np.array(starts), "ends": np.array(ends),
-            "outcomes": np.array(outcomes)}  # fmt: skip
+    return {"view": reference, **express_priors(records, reference.pose)}
+
+
+@dataclass(frozen=True)
+class PlannedPush:
+    """The next push: map action `index`, where it touches the object now and what the model
+    expects (table axes now)."""
+
+    index: int
+    contact: np.ndarray
+    normal: np.ndarray
+    angle: float
+    start: np.ndarray
+    end: np.ndarray
+    predicted: np.ndarray  # (dx, dy, dθ)
+    predicted_std: np.ndarray
+    cost: float
+
+
+class Trial:
+    """A planning trial from its priors, one push at a time (`plan`, then `execute`).
+
+    `kind`: "proposed" (Eq. 6), "baseline" (its first term only), or "oracle": the proposed
+    cost on the simulator's true outcome of every action (a `SimTable` only) with no
+    uncertainty, the upper bound for any model. `update_priors` adds each executed push to the
+    priors and refreshes the map (beyond the paper). `target` is a table position, or a
+    function of the object's pose once the priors are done.
+    """
+
+    def __init__(
+        self,
+        table: Table,
+        predictor: AffordancePredictor,
+        priors: dict[str, Any],
+        target: np.ndarray | Callable[[np.ndarray], np.ndarray],
+        rng: np.random.Generator,
+        kind: str = "proposed",
+        config: PlannerConfig = DEFAULT_CONFIG,
+        update_priors: bool = False,
+    ) -> None:
+        if kind not in PLANNERS:
+            raise InvalidInputError(f"unknown planner {kind!r}; one of {', '.join(PLANNERS)}")
+        self.table, self.predictor, self.rng = table, predictor, rng
+        self.kind, self.config, self.update_priors = kind, config, update_priors
+        self.view: View = priors["view"]
+        self.map_view = self.view  # the view the map (and the predictor's mask) was made from
+        self.centre = np.asarray(self.view.centre)
+        # the predictor's frame is centred on the mask: shift everything by the mask's centre
+        self.starts = priors["starts"] - self.centre
+        self.ends = priors["ends"] - self.centre
+        self.outcomes = priors["outcomes"]
+        predictor.set_object(self.view.mask, METRES_PER_PIXEL, self.starts, self.ends,
+                             self.outcomes)  # fmt: skip
+        self.amap = build_map(predictor, self.view.mask, METRES_PER_PIXEL, self.view.centre,
+                              self.view.pose, config)  # fmt: skip
+        if kind == "oracle":
+            if not isinstance(table, SimTable):
+                raise InvalidInputError("the oracle planner needs the simulator's table")
+            set_outcomes(amap := self.amap, table.true_outcomes(amap, self.view),
+                         np.zeros_like(amap.mean), config)  # fmt: skip
+        self.cost_kind: PlannerKind = "baseline" if kind == "baseline" else "proposed"
+        self.pose = self.view.pose
+        self.target = np.asarray(target(self.pose) if callable(target) else target, dtype=float)
+        self.steps, self.moved, self.tipped = 0, 0.0, False
+        self.path: list[list[float]] = []
+
+    @property
+    def distance(self) -> float:
+        return float(np.linalg.norm(self.pose[:2] - self.target))
+
+    @property
+    def success(self) -> bool:
+        return self.distance < self.config.threshold_m and not self.tipped
+
+    @property
+    def done(self) -> bool:
+        return self.success or self.tipped or self.steps >= self.config.max_steps
+
+    def costs(self) -> np.ndarray:
+        """Every map action's cost now (Eq. 6, or the baseline's first term)."""
+        return costs(self.amap, self.pose, self.target, self.cost_kind, self.config)
+
+    def plan(self) -> PlannedPush:
+        index = choose(self.amap, self.pose, self.target, self.rng, self.cost_kind, self.config)
+        contact, normal, angle = self.amap.world(index, self.pose)
+        actions = make_actions(contact[None], normal[None], np.array([angle]), PUSH_LENGTH_M)
+        R = rotation(float(self.pose[2]))
+        mean, std = self.amap.mean[index], self.amap.std[index]
+        return PlannedPush(index, contact, normal, angle, actions.starts[0], actions.ends[0],
+                           np.r_[R @ mean[:2], mean[2]], np.r_[np.abs(R) @ std[:2], std[2]],
+                           float(self.costs()[index]))  # fmt: skip
+
+    def execute(self, planned: PlannedPush) -> np.ndarray:
+        """Push, look, and return the new pose. A push that tips the object fails the trial."""
+        if self.done:
+            raise InvalidInputError("the trial is over: nothing more to push")
+        try:
+            self.table.push(planned.contact, planned.normal, planned.angle, PUSH_LENGTH_M)
+        except SimulationError:  # tipped by the planner's push: the trial fails
+            self.tipped = True
+            self.steps = self.config.max_steps
+            raise
+        self.view = self.table.observe()
+        new = self.view.pose
+        self.moved += float(np.linalg.norm(new[:2] - self.pose[:2]))
+        turn = wrap_angle(float(new[2] - self.pose[2]))
+        if self.update_priors and self.kind != "oracle":
+            # the executed action, relative to the object, is the map's action `index`; its
+            # outcome turned into the map's axes
+            back = rotation(self.amap.theta - float(self.pose[2]))
+            self.starts = np.vstack([self.starts, self.amap.starts[planned.index]])
+            self.ends = np.vstack([self.ends, self.amap.ends[planned.index]])
+            self.outcomes = np.vstack([self.outcomes, [*(back @ (new[:2] - self.pose[:2])), turn]])
+            self.predictor.set_object(self.map_view.mask, METRES_PER_PIXEL, self.starts,
+                                      self.ends, self.outcomes)  # fmt: skip
+            set_outcomes(self.amap, *self.predictor.predict(self.amap.starts, self.amap.ends),
+                         self.config, table_axes=True)  # fmt: skip
+        self.pose = np.array([new[0], new[1], self.pose[2] + turn])
+        self.steps += 1
+        self.path.append([float(v) for v in self.pose])
+        return self.pose
+
+    def result(self) -> TrialResult:
+        pushes = self.steps if self.success else self.config.max_steps
+        return TrialResult(self.success, pushes, self.moved, self.distance, self.path,
+                           tipped=self.tipped)  # fmt: skip
 
 
 def run_trial(
@@ -164,61 +315,18 @@ def run_trial(
     config: PlannerConfig = DEFAULT_CONFIG,
     update_priors: bool = False,
 ) -> TrialResult:
-    """Priors, the map, then push until within `threshold_m` of `target` or `max_steps` pushes.
-
-    `target` is a table position, or a function of the object's pose once the priors are done.
-
-    `kind`: "proposed" (Eq. 6), "baseline" (its first term only), or "oracle": the proposed
-    cost on the simulator's true outcome of every action (a `SimTable` only) with no
-    uncertainty, the upper bound for any model. `update_priors` adds each executed push to the
-    priors and refreshes the map (beyond the paper).
-    """
+    """Priors, the map, then push until within `threshold_m` of `target` or `max_steps` pushes
+    (see `Trial` for the arguments)."""
     if kind not in PLANNERS:
         raise InvalidInputError(f"unknown planner {kind!r}; one of {', '.join(PLANNERS)}")
-    priors = collect_priors(table, rng)
-    view: View = priors["view"]
-    centre = np.asarray(view.centre)
-    # the predictor's frame is centred on the mask: shift everything by the mask's centre
-    predictor.set_object(view.mask, METRES_PER_PIXEL, priors["starts"] - centre,
-                         priors["ends"] - centre, priors["outcomes"])  # fmt: skip
-    amap = build_map(predictor, view.mask, METRES_PER_PIXEL, view.centre, view.pose, config)
-    if kind == "oracle":
-        if not isinstance(table, SimTable):
-            raise InvalidInputError("the oracle planner needs the simulator's table")
-        set_outcomes(amap, table.true_outcomes(amap, view), np.zeros_like(amap.mean), config)
-    cost_kind: PlannerKind = "baseline" if kind == "baseline" else "proposed"
-    starts, ends, outcomes = priors["starts"] - centre, priors["ends"] - centre, priors["outcomes"]
-    target = np.asarray(target(view.pose) if callable(target) else target, dtype=float)
-    pose, moved, path = view.pose, 0.0, []
-    for step in range(config.max_steps + 1):
-        distance = float(np.linalg.norm(pose[:2] - target))
-        if distance < config.threshold_m:
-            return TrialResult(True, step, moved, distance, path)
-        if step == config.max_steps:
-            break
-        index = choose(amap, pose, target, rng, cost_kind, config)
-        contact, normal, angle = amap.world(index, pose)
+    trial = Trial(table, predictor, collect_priors(table, rng), target, rng, kind, config,
+                  update_priors)  # fmt: skip
+    while not trial.done:
         try:
-            table.push(contact, normal, angle, PUSH_LENGTH_M)
-        except SimulationError:  # tipped by the planner's push: the trial fails
-            return TrialResult(False, config.max_steps, moved, distance, path, tipped=True)
-        new = table.observe().pose
-        moved += float(np.linalg.norm(new[:2] - pose[:2]))
-        turn = wrap_angle(float(new[2] - pose[2]))
-        if update_priors and kind != "oracle":
-            # the executed action, relative to the object, is the map's action `index`; its
-            # outcome turned into the map's axes
-            back = rotation(amap.theta - float(pose[2]))
-            starts, ends = (
-                np.vstack([starts, amap.starts[index]]),
-                np.vstack([ends, amap.ends[index]]),
-            )
-            outcomes = np.vstack([outcomes, [*(back @ (new[:2] - pose[:2])), turn]])
-            predictor.set_object(view.mask, METRES_PER_PIXEL, starts, ends, outcomes)
-            set_outcomes(amap, *predictor.predict(amap.starts, amap.ends), config, table_axes=True)
-        pose = np.array([new[0], new[1], pose[2] + turn])
-        path.append([float(v) for v in pose])
-    return TrialResult(False, config.max_steps, moved, distance, path)
+            trial.execute(trial.plan())
+        except SimulationError:
+            break
+    return trial.result()
 
 
 class RigTable:
