@@ -115,6 +115,11 @@ class RotationTracker:
         self.theta: float | None = None
         self.last_overlap = float("nan")
 
+    def restore(self, reference: np.ndarray, reference_theta: float, theta: float) -> None:
+        """Continue an earlier tracker (a resumed session): its first mask and θ, and its last θ."""
+        self.reference, self.reference_theta = reference.copy(), float(reference_theta)
+        self.theta = float(theta)
+
     def update(self, mask: np.ndarray, principal_theta: float) -> float:
         """θ for `mask`: its principal axis the first time, registered to the first mask after."""
         if self.reference is None or self.theta is None:

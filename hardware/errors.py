@@ -69,3 +69,7 @@ class MotionStoppedError(PusherError):
 
 class EmergencyStopError(PusherError):
     """The emergency-stop latch is set: all motion is refused until it is cleared."""
+
+
+class SessionFault(PushbotError):
+    """A device failed mid-session: motion stopped, everything recorded kept (exit code 3)."""

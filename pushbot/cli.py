@@ -9,9 +9,11 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from hardware.errors import PushbotError
+from hardware.errors import PushbotError, SessionFault
 
 EXIT_USAGE = 2
+#: A device fault stopped a session (its records are kept; --resume continues).
+EXIT_FAULT = 3
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
@@ -133,12 +135,13 @@ def _parser() -> argparse.ArgumentParser:
     bsim.add_argument("--json", action="store_true")
     bsim.set_defaults(run=_bench_sim)
 
-    from pushbot import cli_hw, cli_model, cli_perception, cli_planning
+    from pushbot import cli_hw, cli_model, cli_perception, cli_planning, cli_sessions
 
     evaluate_cmds = cli_model.register(groups, bench_cmds, _Formatter)
     cli_hw.register(groups, _Formatter)
     cli_perception.register(groups, bench_cmds, evaluate_cmds, _Formatter)
     cli_planning.register(evaluate_cmds, bench_cmds, _Formatter)
+    cli_sessions.register(groups, _Formatter)
     return top
 
 
@@ -254,6 +257,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     run: Callable[[argparse.Namespace], int] = args.run
     try:
         return run(args)
+    except SessionFault as err:
+        print(f"pushbot: fault: {err}", file=sys.stderr)
+        return EXIT_FAULT
     except PushbotError as err:
         print(f"pushbot: error: {err}", file=sys.stderr)
         return EXIT_USAGE

@@ -359,6 +359,8 @@ class RigTable:
         self.push_height, self.approach_height = push_height, approach_height
         self.speed, self.look_height = speed, look_height
         self.T_world_table: np.ndarray | None = None
+        self.last_frame: Any = None  # the Frame and Perception of the latest look
+        self.last_perception: Any = None
         self.last_xy = np.array(rig.pusher.home_pose.position[:2]) + self.mount[:2, 3]
 
     def _look_pose(self) -> ToolPose:
@@ -378,6 +380,7 @@ class RigTable:
         result = perceive(frame.depth, frame.intrinsics, frame.T_base_camera, self.perception,
                           self.T_world_table)  # fmt: skip
         self.T_world_table = result.T_world_table
+        self.last_frame, self.last_perception = frame, result
         theta = self.tracker.update(result.mask_topdown, float(result.pose[2]))
         self.last_xy = result.pose[:2].copy()
         pose = np.array([result.pose[0], result.pose[1], theta])

@@ -71,6 +71,14 @@ class SimScene:
         with self.lock:
             return self.world.pose()
 
+    def place_object(self, pose: np.ndarray) -> None:
+        """Put the object at table pose (x, y, θ), at rest (a resumed session: where it was).
+        Unlike `PushWorld.settle`, the pusher stays with the arm."""
+        with self.lock:
+            self.world.set_pose(np.asarray(pose, dtype=float))
+            for _ in range(int(round(self.world.settings.settle_time / self.time_step))):
+                self.step()
+
     def close(self) -> None:
         with self.lock:
             self.world.close()

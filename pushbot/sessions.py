@@ -1,0 +1,417 @@
+"""Recorded sessions on a rig: prior-push collection and planning trials.
+
+Both run on any rig (the pybullet stand-ins or the real robot): every look is the eye-in-hand
+camera and perception, every push goes through the rig's safety layer. Each look and push is
+written to the session directory as it happens (`pushbot.session_log`), so a session killed at
+any moment resumes with `resume=True`, losing no push and repeating none. A device fault (camera
+timeout, arm error, e-stop) stops the arm, is recorded, and raises `SessionFault`.
+
+Observers (the recorder, the web UI) are told of every look, plan and push.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from calibration.pointcloud import dense_points
+from hardware.errors import (
+    DeviceError,
+    InvalidInputError,
+    PushbotError,
+    SessionFault,
+    SimulationError,
+)
+from pushbot.planner import DEFAULT_CONFIG, PlannerConfig
+from pushbot.planning_trial import (
+    PUSH_LENGTH_M,
+    PlannedPush,
+    RigTable,
+    Trial,
+    View,
+    express_priors,
+    plan_prior,
+)
+from pushbot.session_log import META_FILE, SessionLog
+
+PRIOR, PLAN = "prior", "plan"
+POINT_STRIDE = 8  # every 8th pixel for the recorded / shown point cloud
+
+
+@dataclass
+class Look:
+    """One look at the object: the view and what the camera saw."""
+
+    view: View
+    arrays: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def points(self) -> np.ndarray | None:
+        return self.arrays.get("points")
+
+
+class Observer:
+    """Told of a session's progress; every method is optional."""
+
+    def on_look(self, step: int, look: Look) -> None: ...
+
+    def on_prior(self, record: dict[str, Any]) -> None: ...
+
+    def on_map(self, trial: Trial) -> None: ...
+
+    def on_plan(self, step: int, trial: Trial, planned: PlannedPush) -> None: ...
+
+    def on_push(self, record: dict[str, Any], trial: Trial | None) -> None: ...
+
+    def on_message(self, text: str) -> None: ...
+
+
+class Observers(Observer):
+    def __init__(self, observers: Sequence[Observer]) -> None:
+        self.observers = list(observers)
+
+    def __getattribute__(self, name: str) -> Any:
+        if name.startswith("on_"):
+            return lambda *a: [getattr(o, name)(*a) for o in object.__getattribute__(
+                self, "observers")]  # fmt: skip
+        return object.__getattribute__(self, name)
+
+
+class ProgressObserver(Observer):
+    """A progress bar over a session's pushes."""
+
+    def __init__(self, total: int, desc: str) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, desc=desc, unit="push")
+
+    def start(self, done: int, total: int) -> None:
+        """A resumed session: `done` of `total` already made."""
+        self.bar.total, self.bar.n = total, done
+        self.bar.refresh()
+
+    def on_push(self, record: dict[str, Any], trial: Trial | None) -> None:
+        self.bar.update(1)
+        if trial is not None:
+            self.bar.set_postfix(to_target=f"{trial.distance * 1000:.0f} mm")
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _observers(observer: Observer | Sequence[Observer] | None) -> Observer:
+    if observer is None:
+        return Observer()
+    if isinstance(observer, Observer):
+        return observer
+    return Observers(observer)
+
+
+def prepare_session(directory: Path, kind: str, resume: bool) -> None:
+    """Refuse a wrong directory before anything moves (what `SessionLog` would refuse)."""
+    exists = (Path(directory) / META_FILE).exists()
+    if resume and not exists:
+        raise InvalidInputError(f"{directory}: no session to resume; start one without --resume")
+    if not resume and exists:
+        raise InvalidInputError(f"{directory} already holds a session: continue it with "
+                                "--resume or choose another directory")  # fmt: skip
+
+
+def look(table: RigTable) -> Look:
+    """Observe, and keep the frame's arrays (colour, depth, masks, points) for the record."""
+    return look_from_last(table, table.observe())
+
+
+def _sim_pose(table: RigTable) -> list[float] | None:
+    scene = table.rig.scene
+    return None if scene is None else [float(v) for v in scene.object_pose()]
+
+
+def _restore(table: RigTable, log: SessionLog, records: list[dict[str, Any]]) -> None:
+    """Continue where a killed run stopped: the tracker's reference, and in the stand-in the
+    object where it last was (a real object simply stays where it is)."""
+    reference = log.load_view("views/reference.npz")
+    last = next(r for r in reversed(records) if "after_pose" in r or "before_pose" in r)
+    pose = last.get("after_pose", last.get("before_pose"))
+    table.tracker.restore(reference["mask_topdown"], float(reference["theta"][0]), float(pose[2]))
+    table.last_xy = np.asarray(pose[:2])
+    sim = last.get("sim_pose_after", last.get("sim_pose_before"))
+    if table.rig.scene is not None and sim is not None:
+        table.rig.scene.place_object(np.asarray(sim))
+
+
+def _first_look(table: RigTable, log: SessionLog, obs: Observer, step: int) -> Look:
+    records = log.records
+    if records:
+        _restore(table, log, records)
+    first = look(table)
+    if not records:  # the tracker's reference, kept for resumed runs and trials
+        log.save_view("reference", {"mask_topdown": first.arrays["mask_topdown"],
+                                    "theta": np.array([first.view.pose[2]])})  # fmt: skip
+    obs.on_look(step, first)
+    return first
+
+
+def _fault(log: SessionLog, table: RigTable, kind: str, index: int, exc: Exception) -> SessionFault:
+    try:
+        table.rig.pusher.stop()
+    except PushbotError:
+        pass  # already stopped (an e-stop or a controller error halts it by itself)
+    log.append({"kind": kind, "status": "fault", "index": index, "error": str(exc)})
+    done = len(log.pushes(kind)[0])
+    return SessionFault(f"{exc} during {kind} push {index}; motion stopped, {done} pushes saved in "
+                        f"{log.directory}: fix the cause and re-run with --resume")  # fmt: skip
+
+
+def _complete_pending(
+    log: SessionLog, kind: str, pending: dict[str, Any] | None, now: Look, obs: Observer,
+    table: RigTable,
+) -> None:  # fmt: skip
+    """A push started but not recorded as done: where the object is now is its outcome; it is
+    marked interrupted (it may have stopped part-way) and not used as a prior."""
+    if pending is None:
+        return
+    record = {"kind": kind, "status": "done", "index": pending["index"], "interrupted": True,
+              "after_pose": now.view.pose, "after_view": log.save_view(
+                  f"{kind}-{pending['index']:03d}-after", now.arrays),
+              "sim_pose_after": _sim_pose(table)}  # fmt: skip
+    log.append(record)
+    obs.on_push({**pending, **record}, None)
+    obs.on_message(f"{kind} push {pending['index']} was interrupted; recorded where it left the "
+                   "object, not used as a prior")  # fmt: skip
+
+
+def collect_priors_session(
+    table: RigTable,
+    directory: Path,
+    pushes: int = 12,
+    resume: bool = False,
+    seed: int = 0,
+    observer: Observer | Sequence[Observer] | None = None,
+    meta: dict[str, Any] | None = None,
+    should_continue: Callable[[], bool] = lambda: True,
+    before: Callable[[SessionLog], None] | None = None,
+) -> SessionLog:
+    """Perceive the object and make `pushes` prior pushes, recording each as it happens.
+    `before(log)` runs once the directory is open (a resumed recording replays it)."""
+    if not 1 <= pushes <= 100:
+        raise InvalidInputError("--pushes must be within 1..100")
+    obs = _observers(observer)
+    log = SessionLog(directory, {"kind": "priors", "pushes": pushes, "seed": seed,
+                                 **(meta or {})}, resume)  # fmt: skip
+    pushes = int(log.meta.get("pushes", pushes))
+    seed = int(log.meta.get("seed", seed))
+    if before is not None:
+        before(log)
+    done, pending = log.pushes(PRIOR)
+    current = _first_look(table, log, obs, len(done))
+    _complete_pending(log, PRIOR, pending, current, obs, table)
+    done, _ = log.pushes(PRIOR)
+    index = max([r["index"] for r in done], default=-1) + 1
+    valid = sum(not r.get("interrupted") for r in done)
+    current_path = None  # the latest look's file: the next push's before view
+    while valid < pushes and should_continue():
+        prior = plan_prior(current.view, np.random.default_rng([seed, index]))
+        started = {
+            "kind": PRIOR,
+            "status": "started",
+            "index": index,
+            "before_pose": current.view.pose,
+            "contact": prior.contact,
+            "normal": prior.normal,
+            "angle": prior.angle,
+            "start": prior.start,
+            "end": prior.end,
+            "length": PUSH_LENGTH_M,
+            "sim_pose_before": _sim_pose(table),
+            "before_view": current_path
+            or log.save_view(f"prior-{index:03d}-before", current.arrays),
+        }
+        log.append(started)
+        try:
+            table.push(prior.contact, prior.normal, prior.angle, PUSH_LENGTH_M)
+            current = look(table)
+        except DeviceError as exc:
+            raise _fault(log, table, PRIOR, index, exc) from None
+        record = {"kind": PRIOR, "status": "done", "index": index, "after_pose": current.view.pose,
+                  "after_view": log.save_view(f"prior-{index:03d}-after", current.arrays),
+                  "sim_pose_after": _sim_pose(table)}  # fmt: skip
+        log.append(record)
+        current_path = record["after_view"]
+        obs.on_look(index + 1, current)
+        obs.on_prior({**started, **record})
+        obs.on_push({**started, **record}, None)
+        index += 1
+        valid += 1
+    return log
+
+
+def session_priors(log: SessionLog, reference: np.ndarray) -> dict[str, np.ndarray]:
+    """The session's completed, uninterrupted prior pushes, re-expressed at pose `reference`."""
+    done, _ = log.pushes(PRIOR)
+    records = [(np.asarray(r["before_pose"]), np.asarray(r["start"]), np.asarray(r["end"]),
+                np.asarray(r["after_pose"])) for r in done if not r.get("interrupted")]  # fmt: skip
+    if not records:
+        raise InvalidInputError(f"{log.directory}: the session has no completed prior pushes")
+    return express_priors(records, reference)
+
+
+def open_priors(directory: Path) -> SessionLog:
+    """An existing prior-push session, for a trial."""
+    return SessionLog(directory, {"kind": "priors"}, resume=True)
+
+
+def target_from_spec(
+    spec: str | None, pose: np.ndarray, distance: float, limits: Any, seed: int = 0
+) -> np.ndarray:
+    """`X,Y` in the table frame, or (None) a point `distance` from the object inside the
+    workspace, 5 cm in from its edges, in a seeded random direction that fits."""
+    if spec:
+        try:
+            x, y = (float(v) for v in spec.split(","))
+        except ValueError:
+            raise InvalidInputError(f"--target must be X,Y in metres, got {spec!r}") from None
+        target = np.array([x, y])
+    else:
+        rng = np.random.default_rng(seed)
+        margin = 0.05
+        lo = np.array(limits.workspace_min[:2]) + margin
+        hi = np.array(limits.workspace_max[:2]) - margin
+        for angle in rng.permutation(np.radians(np.arange(0, 360, 5))):
+            target = pose[:2] + distance * np.array([math.cos(angle), math.sin(angle)])
+            if np.all(target >= lo) and np.all(target <= hi):
+                break
+        else:
+            raise InvalidInputError(f"no target {distance} m from the object fits the workspace")
+    if not np.all(np.isfinite(target)):
+        raise InvalidInputError("--target must be finite")
+    (x0, y0, _), (x1, y1, _) = limits.workspace_min, limits.workspace_max
+    if not (x0 <= target[0] <= x1 and y0 <= target[1] <= y1):
+        raise InvalidInputError(f"target ({target[0]:.3f}, {target[1]:.3f}) m is outside the "
+                                f"workspace x {x0}..{x1}, y {y0}..{y1}: unreachable")  # fmt: skip
+    return target
+
+
+def trial_session(
+    table: RigTable,
+    predictor: Any,
+    priors_dir: Path,
+    directory: Path,
+    target: str | None,
+    distance: float = 0.3,
+    planner: str = "proposed",
+    config: PlannerConfig = DEFAULT_CONFIG,
+    resume: bool = False,
+    seed: int = 0,
+    observer: Observer | Sequence[Observer] | None = None,
+    should_continue: Callable[[], bool] = lambda: True,
+    before: Callable[[SessionLog], None] | None = None,
+) -> tuple[SessionLog, Trial]:
+    """From a prior session's priors, push to the target until success or the push limit,
+    recording every step like the priors."""
+    obs = _observers(observer)
+    priors_log = open_priors(priors_dir)
+    done_priors, _ = priors_log.pushes(PRIOR)
+    if not done_priors:
+        raise InvalidInputError(f"{priors_dir}: the session has no completed prior pushes")
+    log = SessionLog(directory, {"kind": "trial", "priors": str(priors_dir), "planner": planner,
+                                 "seed": seed, "max_steps": config.max_steps,
+                                 "threshold_m": config.threshold_m}, resume)  # fmt: skip
+    if before is not None:
+        before(log)
+    steps, pending = log.pushes(PLAN)
+    if not log.records:  # the trial continues the priors' tracking (same θ frame)
+        reference = priors_log.load_view("views/reference.npz")
+        last = done_priors[-1]
+        table.tracker.restore(reference["mask_topdown"], float(reference["theta"][0]),
+                              float(last["after_pose"][2]))  # fmt: skip
+        table.last_xy = np.asarray(last["after_pose"][:2])
+        log.save_view("reference", reference)
+        current = look(table)
+        obs.on_look(0, current)
+    else:
+        current = _first_look(table, log, obs, len(steps))
+    _complete_pending(log, PLAN, pending, current, obs, table)
+    steps, _ = log.pushes(PLAN)
+    priors = {"view": current.view, **session_priors(priors_log, current.view.pose)}
+    set_targets = [r["target"] for r in log.records if r["kind"] == "target"]
+    if set_targets:  # resumed: the same target
+        goal = np.asarray(set_targets[0], dtype=float)
+    else:
+        goal = target_from_spec(target, current.view.pose, distance, table.rig.config.safety, seed)
+        log.append({"kind": "target", "status": "set", "index": 0, "target": goal})
+    rng = np.random.default_rng([seed, len(steps)])
+    trial = Trial(table, predictor, priors, goal, rng, planner, config)
+    trial.steps = len(steps)
+    trial.path = [list(r["after_pose"]) for r in steps]
+    obs.on_map(trial)
+    index = max([r["index"] for r in steps], default=-1) + 1
+    current_path = None
+    while not trial.done and should_continue():
+        planned = trial.plan()
+        obs.on_plan(index, trial, planned)
+        before = trial.pose.copy()
+        started = {
+            "kind": PLAN,
+            "status": "started",
+            "index": index,
+            "before_pose": before,
+            "contact": planned.contact,
+            "normal": planned.normal,
+            "angle": planned.angle,
+            "start": planned.start,
+            "end": planned.end,
+            "predicted": planned.predicted,
+            "predicted_std": planned.predicted_std,
+            "cost": planned.cost,
+            "target": goal,
+            "sim_pose_before": _sim_pose(table),
+            "before_view": current_path
+            or log.save_view(f"plan-{index:03d}-before", current.arrays),
+        }
+        log.append(started)
+        try:
+            trial.execute(planned)
+            current = look_from_last(table, trial.view)
+        except DeviceError as exc:
+            raise _fault(log, table, PLAN, index, exc) from None
+        except SimulationError as exc:
+            log.append({"kind": PLAN, "status": "fault", "index": index, "error": str(exc)})
+            obs.on_message(str(exc))
+            break
+        measured = np.r_[trial.pose[:2] - before[:2], trial.pose[2] - before[2]]
+        record = {"kind": PLAN, "status": "done", "index": index, "after_pose": trial.pose,
+                  "measured": measured, "distance_m": trial.distance,
+                  "after_view": log.save_view(f"plan-{index:03d}-after", current.arrays),
+                  "sim_pose_after": _sim_pose(table)}  # fmt: skip
+        log.append(record)
+        current_path = record["after_view"]
+        obs.on_look(index + 1, current)
+        obs.on_push({**started, **record}, trial)
+        index += 1
+    if trial.done:
+        log.append({"kind": "result", "status": "done", "index": index, "success": trial.success,
+                    "pushes": trial.steps, "final_distance_m": trial.distance})  # fmt: skip
+    return log, trial
+
+
+def look_from_last(table: RigTable, view: View) -> Look:
+    """The look `table` just made, as `view`, with the frame's arrays."""
+    frame, perception = table.last_frame, table.last_perception
+    points = dense_points(frame.depth, frame.intrinsics, frame.T_base_camera, POINT_STRIDE)
+    points = points.reshape(-1, 3)
+    colour = frame.colour[::POINT_STRIDE, ::POINT_STRIDE].reshape(-1, 3)
+    ok = np.isfinite(points).all(axis=1)
+    return Look(view, {
+        "colour": frame.colour, "depth": frame.depth.astype(np.float32),
+        "mask_image": perception.mask_image, "mask_topdown": view.mask.astype(np.uint8),
+        "pose": view.pose, "centre": np.asarray(view.centre),
+        "T_base_camera": frame.T_base_camera, "T_world_table": perception.T_world_table,
+        "points": points[ok].astype(np.float32), "point_colours": colour[ok],
+        "tool_xyz": np.asarray(table.rig.pusher.tool_pose().position, dtype=float),
+    })  # fmt: skip

@@ -1,0 +1,165 @@
+"""Recorded sessions on the simulated rig, as an operator runs them: collect priors (killed and
+resumed, faulted and resumed), a planning trial from them, and the recordings read back."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from pushbot.cli import main
+from pushbot.recording import read_summary
+from pushbot.session_log import SessionLog
+
+ROOT = Path(__file__).resolve().parents[1]
+SIM = ROOT / "configs" / "sim.yaml"
+
+
+def records(directory: Path) -> list[dict]:
+    return [json.loads(line) for line in (directory / "pushes.jsonl").read_text().splitlines()]
+
+
+def prior_indices(directory: Path, status: str) -> list[int]:
+    return [
+        r["index"] for r in records(directory) if r["kind"] == "prior" and r["status"] == status
+    ]
+
+
+def config_with(tmp_path: Path, **faults: int) -> Path:
+    document = yaml.safe_load(SIM.read_text())
+    document["pusher"]["faults"].update(faults)
+    path = tmp_path / "faulty.yaml"
+    path.write_text(yaml.safe_dump(document))
+    return path
+
+
+@pytest.mark.slow
+def test_a_session_killed_mid_push_resumes_losing_and_repeating_nothing(tmp_path):
+    out = tmp_path / "session"
+    command = [sys.executable, "-m", "pushbot.cli", "collect-priors", "--config", str(SIM),
+               "--out", str(out), "--pushes", "6"]  # fmt: skip
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    # kill it in the middle of push 3: started, not yet done
+    while time.time() < deadline:
+        log = out / "pushes.jsonl"
+        if log.exists() and 2 in prior_indices(out, "done") and 3 in prior_indices(out, "started"):
+            break
+        time.sleep(0.02)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert prior_indices(out, "done") == [0, 1, 2]
+
+    assert main(["collect-priors", "--config", str(SIM), "--out", str(out), "--resume"]) == 0
+    done = [r for r in records(out) if r["kind"] == "prior" and r["status"] == "done"]
+    indices = [r["index"] for r in done]
+    assert indices == sorted(set(indices)) == list(range(7))  # none lost, none repeated
+    interrupted = [r["index"] for r in done if r.get("interrupted")]
+    assert interrupted == [3]  # push 3 was under way: kept, marked, not used as a prior
+    for r in done:
+        assert (out / r["after_view"]).exists()
+    rows = read_summary(out / "recording.rrd")  # the recording holds every push, rebuilt
+    assert [r["index"] for r in rows] == list(range(7))
+
+
+@pytest.mark.slow
+def test_an_arm_fault_stops_the_session_keeps_the_record_and_resume_finishes(tmp_path, capsys):
+    out = tmp_path / "session"
+    faulty = config_with(tmp_path, error_at_push=3)
+    code = main(["collect-priors", "--config", str(faulty), "--out", str(out), "--pushes", "4"])
+    err = capsys.readouterr().err.strip().splitlines()[-1]  # after the progress bar
+    assert code == 3 and err.startswith("pushbot: fault:")
+    assert "fault" in err and "--resume" in err and "2 pushes saved" in err
+    assert prior_indices(out, "done") == [0, 1]
+    assert [r["index"] for r in records(out) if r["status"] == "fault"] == [2]
+    # the operator clears the cause and resumes with the plain config
+    assert main(["collect-priors", "--config", str(SIM), "--out", str(out), "--resume"]) == 0
+    done = [r for r in records(out) if r["kind"] == "prior" and r["status"] == "done"]
+    assert [r["index"] for r in done] == [0, 1, 2, 3, 4]
+    assert sum(not r.get("interrupted") for r in done) == 4
+
+
+@pytest.mark.slow
+def test_a_trial_from_a_session_reaches_its_target_and_is_reviewable(tmp_path, capsys):
+    out = tmp_path / "session"
+    assert main(["collect-priors", "--config", str(SIM), "--out", str(out)]) == 0
+    result = tmp_path / "trial.json"
+    assert main(["trial", "--config", str(SIM), "--priors", str(out), "--distance", "0.12",
+                 "--json", str(result)]) == 0  # fmt: skip
+    report = json.loads(result.read_text())
+    assert report["success"] and 1 <= report["pushes"] <= 14 and report["final_error_m"] < 0.03
+    steps, pending = SessionLog(out / "trial", {"kind": "trial"}, resume=True).pushes("plan")
+    assert pending is None
+    assert len(steps) == report["pushes"]
+    for step in steps:  # predicted and measured per push, in the record
+        assert len(step["predicted"]) == 3 and len(step["measured"]) == 3
+    capsys.readouterr()
+    assert main(["review", report["recording"], "--summary"]) == 0
+    table = capsys.readouterr().out
+    assert f"{12 + report['pushes']} pushes in" in table and " plan " in table
+    rows = read_summary(Path(report["recording"]))
+    plan_rows = [r for r in rows if r["phase"] == "plan"]
+    assert [r["push"] for r in plan_rows] == list(range(12, 12 + report["pushes"]))
+    predicted = np.array([[r["predicted_dx"], r["predicted_dy"]] for r in plan_rows])
+    measured = np.array([[r["measured_dx"], r["measured_dy"]] for r in plan_rows])
+    assert np.all(np.linalg.norm(predicted - measured, axis=1) < 0.02)  # the model, roughly right
+
+
+def test_a_recording_reads_back_with_reruns_reader(tmp_path):
+    from rerun.chunk import RrdReader
+
+    from pushbot.recording import Recorder
+
+    recorder = Recorder(tmp_path / "r.rrd", "test")
+    record = {"kind": "prior", "index": 0, "before_pose": [0.4, 0.0, 0.0],
+              "after_pose": [0.42, 0.01, 0.1], "angle": 0.2, "start": [0.38, 0.0],
+              "end": [0.41, 0.0]}  # fmt: skip
+    recorder.on_push(record, None)
+    recorder.on_message("hello")
+    recorder.close()
+    summary = str(RrdReader(str(tmp_path / "r.rrd")).store().summary())
+    for entity in ("/push/summary", "/outcome/measured/dx", "/log", "/world/table"):
+        assert entity in summary
+    (row,) = read_summary(tmp_path / "r.rrd")
+    assert row["phase"] == "prior" and abs(row["measured_dx"] - 0.02) < 1e-9
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["collect-priors", "--config", str(SIM), "--out", "{tmp}/none", "--resume"],
+     "no session to resume"),
+    (["collect-priors", "--config", str(SIM), "--out", "{tmp}/s", "--pushes", "0"],
+     "--pushes must be within"),
+    (["trial", "--config", str(SIM), "--priors", "{tmp}/none"], "no session to resume"),
+    (["review", "{tmp}/missing.rrd", "--summary"], "no such recording"),
+    (["review", "{tmp}/bad.rrd", "--summary"], "not a readable rerun recording"),
+])  # fmt: skip
+def test_bad_session_input_is_one_line(tmp_path, capsys, args, message):
+    (tmp_path / "bad.rrd").write_bytes(b"not a recording at all")
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
+    assert not (tmp_path / "s").exists()  # nothing half-made
+
+
+def test_an_unreachable_target_is_refused_before_anything_moves(tmp_path, capsys):
+    from hardware.config import load_rig_config
+    from hardware.errors import InvalidInputError
+    from pushbot.sessions import target_from_spec
+
+    limits = load_rig_config(SIM).safety
+    with pytest.raises(InvalidInputError, match="outside the workspace"):
+        target_from_spec("0.9,0.0", np.array([0.4, 0.0, 0.0]), 0.3, limits)
+    with pytest.raises(InvalidInputError, match="X,Y"):
+        target_from_spec("north", np.array([0.4, 0.0, 0.0]), 0.3, limits)
+    target = target_from_spec(None, np.array([0.3, -0.12, 0.0]), 0.3, limits, seed=1)
+    assert abs(np.linalg.norm(target - [0.3, -0.12]) - 0.3) < 1e-9
+    assert os.path.exists(SIM)
