@@ -200,9 +200,14 @@ class SceneConfig:
     mass: float = 0.2
     surface_friction: float = 0.5
     contact_friction: float = 0.5
+    #: The centre of mass in the shape's frame (m), and the inertia's ratio to a uniform plate's.
+    com: tuple[float, float] = (0.0, 0.0)
+    inertia_ratio: float = 1.0
 
     def __post_init__(self) -> None:
         require(abs(self.pose[0]) <= 2 and abs(self.pose[1]) <= 2, "pose", "x, y within ±2 m")
+        require(all(abs(c) <= 0.2 for c in self.com), "com", "x, y within ±0.2 m")
+        require(0.01 <= self.inertia_ratio <= 100, "inertia_ratio", "must be within 0.01..100")
         require(abs(self.pose[2]) <= 360, "pose", "yaw within ±360°")
         require(0.01 <= self.mass <= 10.0, "mass", "must be within 0.01..10 kg")
         for key in ("surface_friction", "contact_friction"):

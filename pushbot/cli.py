@@ -135,13 +135,14 @@ def _parser() -> argparse.ArgumentParser:
     bsim.add_argument("--json", action="store_true")
     bsim.set_defaults(run=_bench_sim)
 
-    from pushbot import cli_hw, cli_model, cli_perception, cli_planning, cli_sessions
+    from pushbot import cli_hw, cli_model, cli_operator, cli_perception, cli_planning, cli_sessions
 
     evaluate_cmds = cli_model.register(groups, bench_cmds, _Formatter)
     cli_hw.register(groups, _Formatter)
     cli_perception.register(groups, bench_cmds, evaluate_cmds, _Formatter)
     cli_planning.register(evaluate_cmds, bench_cmds, _Formatter)
     cli_sessions.register(groups, _Formatter)
+    cli_operator.register(groups, _Formatter)
     return top
 
 

@@ -51,70 +51,14 @@ def register(cmds: Subparsers, formatter: type) -> None:
 
 
 def _handeye(args: argparse.Namespace) -> int:
-    from calibration.board import Board
-    from calibration.files import (
-        HandEyeCalibration,
-        check_output_file,
-        load_intrinsics,
-        now,
-        save_handeye,
-    )
-    from calibration.handeye import angle_deg, collect_views, solve_handeye, viewing_poses
-    from pushbot.rig import build_rig
-
-    if not 4 <= args.poses <= 100:
-        raise InvalidInputError("--poses must be within 4..100")
-    if not 0 <= args.seed < 2**32:
-        raise InvalidInputError("--seed must be within 0..2^32-1")
-    if not 0 <= args.board_thickness <= 0.05:  # also refuses nan
-        raise InvalidInputError("--board-thickness must be within 0..0.05 m")
-    board = Board.parse(args.board)
-    check_output_file(args.out)
-    rig = build_rig(args.config, use_handeye=False)  # the file may be the one being made
-    if rig.config.camera.mount != "arm":
-        raise InvalidInputError(
-            "calibrate handeye does eye in hand (camera.mount: arm). Eye to hand needs the board "
-            "held by the tool and tool rotations about more than one axis, which an xArm 5 "
-            "cannot make; calibration.handeye.solve_handeye solves it for arms that can"
-        )
-    setup = "eye_in_hand"
-    with rig:
-        size = (rig.config.camera.width, rig.config.camera.height)
-        intrinsics = load_intrinsics(args.intrinsics, size).intrinsics if args.intrinsics else None
-        board_height = rig.config.safety.table_z + args.board_thickness
-        if rig.scene is not None:
-            board_height = _lay_sim_board(rig, board)
-        rig.pusher.home()
-        poses = viewing_poses(rig.pusher.home_pose, args.poses, args.seed)
-        views, skipped = collect_views(rig.camera, rig.pusher, poses, board, intrinsics,
-                                       progress=not args.json)  # fmt: skip
-        rig.pusher.home()
-        k = intrinsics or rig.camera.read().intrinsics
-    result = solve_handeye(views, k, setup, args.method, board_height)
-    residuals = dict(result.residuals, skipped_poses=len(skipped))
-    truth = rig.config.camera.T_mount_camera.matrix()
-    if rig.scene is not None:  # the simulated mount is known: how close did we get?
-        residuals["true_mount_error_mm"] = float(
-            np.linalg.norm(result.transform[:3, 3] - truth[:3, 3]) * 1000
-        )
-        residuals["true_mount_error_deg"] = angle_deg(result.transform[:3, :3], truth[:3, :3])
-    calibration = HandEyeCalibration(setup, result.transform, size, result.method, residuals, now())
-    save_handeye(args.out, calibration)
-    report = {
-        "setup": setup,
-        calibration.frame_name: result.transform.tolist(),
-        "xyz_mm": (result.transform[:3, 3] * 1000).tolist(),
-        "rpy_deg": _rpy_deg(result.transform),
-        "method": result.method,
-        "residuals": residuals,
-        "skipped": {str(i): why for i, why in skipped.items()},
-        "out": str(args.out),
-    }
+    report = run_handeye(args.config, args.out, args.board, args.poses, args.seed, args.method,
+                         args.board_thickness, args.intrinsics, progress=not args.json)  # fmt: skip
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
-    r = residuals
-    print(f"{setup}: {calibration.frame_name} xyz {np.round(report['xyz_mm'], 2).tolist()} mm, "
+    setup, r, skipped = report["setup"], report["residuals"], report["skipped"]
+    frame_name = next(k for k in report if k.startswith("T_"))
+    print(f"{setup}: {frame_name} xyz {np.round(report['xyz_mm'], 2).tolist()} mm, "
           f"rpy {np.round(report['rpy_deg'], 2).tolist()}° from {r['views']} views "
           f"({len(skipped)} poses without the board)")  # fmt: skip
     print(f"board pose consistency: {r['board_translation_mean_mm']:.2f} mm mean, "
@@ -126,6 +70,80 @@ def _handeye(args: argparse.Namespace) -> int:
               f"{r['true_mount_error_deg']:.4f}°")  # fmt: skip
     print(f"wrote {args.out}")
     return 0
+
+
+def run_handeye(
+    config: Path,
+    out: Path,
+    board_spec: str = SIM_BOARD,
+    poses: int = 12,
+    seed: int = 0,
+    method: str = "daniilidis",
+    board_thickness: float = 0.0,
+    intrinsics_path: Path | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Eye-in-hand calibration on the rig of `config`, written to `out`; the report."""
+    from calibration.board import Board
+    from calibration.files import (
+        HandEyeCalibration,
+        check_output_file,
+        load_intrinsics,
+        now,
+        save_handeye,
+    )
+    from calibration.handeye import angle_deg, collect_views, solve_handeye, viewing_poses
+    from pushbot.rig import build_rig
+
+    if not 4 <= poses <= 100:
+        raise InvalidInputError("--poses must be within 4..100")
+    if not 0 <= seed < 2**32:
+        raise InvalidInputError("--seed must be within 0..2^32-1")
+    if not 0 <= board_thickness <= 0.05:  # also refuses nan
+        raise InvalidInputError("--board-thickness must be within 0..0.05 m")
+    board = Board.parse(board_spec)
+    check_output_file(out)
+    rig = build_rig(config, use_handeye=False)  # the file may be the one being made
+    if rig.config.camera.mount != "arm":
+        raise InvalidInputError(
+            "calibrate handeye does eye in hand (camera.mount: arm). Eye to hand needs the board "
+            "held by the tool and tool rotations about more than one axis, which an xArm 5 "
+            "cannot make; calibration.handeye.solve_handeye solves it for arms that can"
+        )
+    setup = "eye_in_hand"
+    with rig:
+        size = (rig.config.camera.width, rig.config.camera.height)
+        intrinsics = load_intrinsics(intrinsics_path, size).intrinsics if intrinsics_path else None
+        board_height = rig.config.safety.table_z + board_thickness
+        if rig.scene is not None:
+            board_height = _lay_sim_board(rig, board)
+        rig.pusher.home()
+        poses = viewing_poses(rig.pusher.home_pose, poses, seed)
+        views, skipped = collect_views(rig.camera, rig.pusher, poses, board, intrinsics,
+                                       progress=progress)  # fmt: skip
+        rig.pusher.home()
+        k = intrinsics or rig.camera.read().intrinsics
+    result = solve_handeye(views, k, setup, method, board_height)
+    residuals = dict(result.residuals, skipped_poses=len(skipped))
+    truth = rig.config.camera.T_mount_camera.matrix()
+    if rig.scene is not None:  # the simulated mount is known: how close did we get?
+        residuals["true_mount_error_mm"] = float(
+            np.linalg.norm(result.transform[:3, 3] - truth[:3, 3]) * 1000
+        )
+        residuals["true_mount_error_deg"] = angle_deg(result.transform[:3, :3], truth[:3, :3])
+    calibration = HandEyeCalibration(setup, result.transform, size, result.method, residuals, now())
+    save_handeye(out, calibration)
+    report = {
+        "setup": setup,
+        calibration.frame_name: result.transform.tolist(),
+        "xyz_mm": (result.transform[:3, 3] * 1000).tolist(),
+        "rpy_deg": _rpy_deg(result.transform),
+        "method": result.method,
+        "residuals": residuals,
+        "skipped": {str(i): why for i, why in skipped.items()},
+        "out": str(out),
+    }
+    return report
 
 
 def _lay_sim_board(rig: Any, board: Any) -> float:

@@ -37,6 +37,8 @@ from sim_backend.physics import DATASET_SETTINGS, PushWorld, wrap_angle
 from sim_backend.properties import ObjectProperties
 
 PUSH_LENGTH_M = 0.03
+#: The first look's search grid over the workspace (m).
+SEARCH_STEP_M = 0.06
 #: A simulated object tilted more than this has tipped over.
 MAX_TILT_DEG = 10.0
 
@@ -372,6 +374,30 @@ class RigTable:
         return ToolPose.pointing_down(x, y, limits.table_z + self.look_height)
 
     def observe(self) -> View:
+        """The object as the camera sees it from above its last position. The first look
+        searches the workspace (a 6 cm grid, nearest first) until the object is wholly in view."""
+        if self.tracker.theta is not None:
+            return self._observe()
+        limits = self.rig.config.safety
+        (x0, y0, _), (x1, y1, _) = limits.workspace_min, limits.workspace_max
+        grid = np.stack(
+            np.meshgrid(
+                np.arange(x0, x1 + 1e-9, SEARCH_STEP_M), np.arange(y0, y1 + 1e-9, SEARCH_STEP_M)
+            ),
+            -1,
+        ).reshape(-1, 2)
+        start = self.last_xy.copy()
+        spots = [start, *grid[np.argsort(np.linalg.norm(grid - start, axis=1))]]
+        last: Exception | None = None
+        for spot in spots:
+            self.last_xy = np.asarray(spot, dtype=float)  # the camera over this table point
+            try:
+                return self._observe()
+            except InvalidInputError as exc:
+                last = exc
+        raise InvalidInputError(f"could not find the object in the workspace ({last})")
+
+    def _observe(self) -> View:
         from calibration.perception import perceive
 
         pusher = self.rig.pusher

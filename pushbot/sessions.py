@@ -12,6 +12,7 @@ Observers (the recorder, the web UI) are told of every look, plan and push.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +25,7 @@ from hardware.errors import (
     DeviceError,
     InvalidInputError,
     PushbotError,
+    SafetyError,
     SessionFault,
     SimulationError,
 )
@@ -99,6 +101,9 @@ class ProgressObserver(Observer):
         self.bar.update(1)
         if trial is not None:
             self.bar.set_postfix(to_target=f"{trial.distance * 1000:.0f} mm")
+
+    def on_message(self, text: str) -> None:
+        self.bar.write(text, file=sys.stderr)
 
     def close(self) -> None:
         self.bar.close()
@@ -352,9 +357,11 @@ def trial_session(
     obs.on_map(trial)
     index = max([r["index"] for r in steps], default=-1) + 1
     current_path = None
-    while not trial.done and should_continue():
+    while not trial.done:
         planned = trial.plan()
         obs.on_plan(index, trial, planned)
+        if not should_continue():  # (the UI waits here for step / run)
+            break
         before = trial.pose.copy()
         started = {
             "kind": PLAN,
@@ -380,9 +387,9 @@ def trial_session(
             current = look_from_last(table, trial.view)
         except DeviceError as exc:
             raise _fault(log, table, PLAN, index, exc) from None
-        except SimulationError as exc:
+        except (SimulationError, SafetyError) as exc:  # tipped over / a push refused: it ends
             log.append({"kind": PLAN, "status": "fault", "index": index, "error": str(exc)})
-            obs.on_message(str(exc))
+            obs.on_message(f"trial ended: {exc}")
             break
         measured = np.r_[trial.pose[:2] - before[:2], trial.pose[2] - before[2]]
         record = {"kind": PLAN, "status": "done", "index": index, "after_pose": trial.pose,

@@ -38,9 +38,9 @@ class SimScene:
         self.time = 0.0
         props = ObjectProperties(
             mass=scene.mass,
-            com_x=0.0,
-            com_y=0.0,
-            inertia_ratio=1.0,
+            com_x=scene.com[0],
+            com_y=scene.com[1],
+            inertia_ratio=scene.inertia_ratio,
             contact_friction=scene.contact_friction,
             surface_friction=scene.surface_friction,
         )
