@@ -84,6 +84,9 @@ class Operator:
             self.say(f"busy ({self.state}): {name} not started")
             return False
 
+        with self._gate:  # a new job starts uncancelled (an e-stop cancels the one under way)
+            self._cancel, self._allowed = False, 0
+
         def run() -> None:
             self.state = name
             try:
@@ -150,9 +153,8 @@ class Operator:
             directory = self.root / f"trial-{self.trials}"
             self.recorder.start_trial(self._pushes_recorded)
             target = f"{self.target[0]},{self.target[1]}"
-            self.say(f"trial {self.trials}: planning to ({target}) with {self.planner}")
-            with self._gate:
-                self._cancel = False
+            x, y = self.target
+            self.say(f"trial {self.trials}: planning to ({x:.3f}, {y:.3f}) m with {self.planner}")
             log, trial = trial_session(
                 self.table,
                 predictor,

@@ -78,7 +78,7 @@ class WebUI(Observer):
         (x0, y0, _), (x1, y1, _) = limits.workspace_min, limits.workspace_max
         cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
         camera = self.server.initial_camera
-        camera.position = (cx - 0.25, cy - 0.55, self.table_z + 0.55)
+        camera.position = (cx - 0.12, cy - 0.42, self.table_z + 0.42)
         camera.look_at = (cx, cy, self.table_z)
         camera.up = (0.0, 0.0, 1.0)
         scene.add_box(
@@ -96,7 +96,7 @@ class WebUI(Observer):
             thickness=0.002,
         )
         self.points = scene.add_point_cloud(
-            "/points", np.zeros((1, 3), np.float32), np.zeros((1, 3), np.uint8), point_size=0.003
+            "/points", np.zeros((1, 3), np.float32), np.zeros((1, 3), np.uint8), point_size=0.002
         )
         self.outline = scene.add_line_segments(
             "/object/outline", np.zeros((1, 2, 3)), colors=(255, 140, 0), thickness=0.004
@@ -297,8 +297,8 @@ class WebUI(Observer):
             lines.append(f"target: ({op.target[0]:.3f}, {op.target[1]:.3f}) m")
         if trial is not None:
             lines.append(
-                f"trial: {trial.steps} pushes, {trial.distance * 1000:.0f} mm to go"
-                + (" · reached" if trial.success else "")
+                f"trial: {trial.steps} push{'' if trial.steps == 1 else 'es'}, "
+                f"{trial.distance * 1000:.0f} mm to go" + (" · reached" if trial.success else "")
             )
         self.status.content = "  \n".join(lines)
         busy = op.busy

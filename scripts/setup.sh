@@ -6,10 +6,16 @@ cd "$(dirname "$0")/.."
 
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-# libusb-1.0 is needed by open3d at import time.
-if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
+# libusb-1.0 is needed by open3d at import time; with --with-browser, Debian's Chromium too
+# (the web UI's browser tests drive it headless).
+PACKAGES=()
+if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then PACKAGES+=(libusb-1.0-0); fi
+if [ "${1:-}" = "--with-browser" ] && ! command -v chromium >/dev/null 2>&1; then
+  PACKAGES+=(chromium)
+fi
+if [ ${#PACKAGES[@]} -gt 0 ]; then
   $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq libusb-1.0-0 >/dev/null
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${PACKAGES[@]}" >/dev/null
 fi
 
 PYTHON="${PYTHON:-python3}"

@@ -1,0 +1,151 @@
+"""The operator UI in a real browser (Debian's headless Chromium, driven by Playwright) on the
+simulated rig: the page loads and renders, controls act on the stand-in, the e-stop halts it,
+a page without the operator token may watch and e-stop but not move the robot, and every tab
+sees the same state."""
+
+from __future__ import annotations
+
+import shutil
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pushbot.operator import Operator
+from pushbot.rig import build_rig
+from pushbot.web_ui import WebUI, operator_url
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic",
+        "--disable-dev-shm-usage"]  # fmt: skip
+TOKEN = "t0ken-for-tests"
+
+pytestmark = pytest.mark.slow
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(condition, timeout: float = 60.0, what: str = "", log=None) -> None:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if condition():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}" + (f"; log: {log()}" if log else ""))
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    import viser
+
+    assert Path(CHROMIUM).exists(), "Chromium is missing: scripts/test.sh installs it"
+    rig = build_rig(ROOT / "configs" / "sim.yaml")
+    rig.connect()
+    port = free_port()
+    server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
+    operator = Operator(rig, tmp_path_factory.mktemp("serve"), pushes=3)
+    ui = WebUI(server, operator, token=TOKEN)
+    operator.observer.observers.append(ui)
+    yield rig, operator, ui, port
+    ui.close()
+    operator.close()
+    server.stop()
+    rig.disconnect()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        chromium = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+        yield chromium
+        chromium.close()
+
+
+def open_page(browser, url: str):
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page.goto(url, wait_until="domcontentloaded")
+    page.get_by_role("button", name="EMERGENCY STOP").wait_for(state="visible", timeout=60000)
+    return page
+
+
+def click(page, name: str) -> None:
+    page.get_by_role("button", name=name).click()
+
+
+def log_text(ui: WebUI) -> str:
+    return "\n".join(ui.lines)
+
+
+def test_the_operator_ui_drives_the_stand_in_from_the_browser(served, browser, tmp_path):
+    rig, operator, ui, port = served
+    start = rig.scene.object_pose()
+
+    # a page without the token: it watches and may e-stop, but moves nothing
+    viewer = open_page(browser, f"http://127.0.0.1:{port}/")
+    click(viewer, "Collect priors")
+    wait_for(lambda: "no operator token" in log_text(ui), 10, "the refusal")
+    time.sleep(1.0)
+    assert not operator.busy and np.allclose(rig.scene.object_pose(), start, atol=1e-6)
+    click(viewer, "EMERGENCY STOP")
+    wait_for(lambda: rig.pusher.estopped, 10, "the e-stop latch")
+
+    # the operator's page (token in the URL)
+    page = open_page(browser, operator_url("127.0.0.1", port, TOKEN))
+    click(page, "Clear e-stop")
+    wait_for(lambda: not rig.pusher.estopped, 10, "the e-stop to clear")
+    click(page, "Collect priors")
+    wait_for(
+        lambda: "3 prior pushes recorded" in log_text(ui),
+        120,
+        "three prior pushes",
+        lambda: log_text(ui),
+    )
+    moved = rig.scene.object_pose()
+    assert np.linalg.norm(moved[:2] - start[:2]) > 0.003  # the stand-in's object was pushed
+    page.get_by_text("3 prior pushes recorded").first.wait_for(timeout=10000)
+
+    # a click on the table sets the target where the ray meets it
+    box = page.locator("canvas").first.bounding_box()
+    page.mouse.click(box["x"] + box["width"] * 0.45, box["y"] + box["height"] * 0.45)
+    wait_for(lambda: operator.target is not None, 10, "a target from the click")
+    operator.set_target(np.array([moved[0] + 0.06, moved[1]]))  # a short, sure trial
+    click(page, "Plan")
+    wait_for(lambda: operator.state == "waiting for step / run", 60, "the first planned push")
+    assert ui.next_push.points.shape == (1, 2, 3) and len(ui.heatmap.points) == 500
+    click(page, "Step")
+    wait_for(lambda: operator.trial is not None and operator.trial.steps == 1, 60, "one push")
+    time.sleep(0.5)
+    assert operator.trial.steps == 1  # one step is one push, then it waits again
+
+    page.wait_for_timeout(1500)
+    shot = tmp_path / "ui.png"
+    page.screenshot(path=str(shot))
+    from PIL import Image
+
+    pixels = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
+    assert pixels.shape[:2] == (900, 1400) and pixels.std() > 10  # a rendered scene and panel
+
+    # a second tab shows the same live state
+    other = open_page(browser, f"http://127.0.0.1:{port}/")
+    other.get_by_text("3 prior pushes recorded").first.wait_for(timeout=10000)
+
+    # run, then the e-stop from the view-only tab halts the pusher at once
+    click(page, "Run")
+    wait_for(lambda: operator.state == "pushing", 30, "pushing")
+    click(other, "EMERGENCY STOP")
+    wait_for(lambda: not operator.busy, 30, "the trial to stop")
+    assert rig.pusher.estopped
+    held = np.asarray(rig.pusher.tool_pose().position)
+    time.sleep(1.0)
+    assert np.allclose(np.asarray(rig.pusher.tool_pose().position), held, atol=1e-4)
+    assert "EMERGENCY STOP" in log_text(ui)
