@@ -91,14 +91,12 @@ def _check_host(host: str, token: str | None) -> str | None:
 
 
 def _start_ui(host: str, port: int, token: str | None, operator_factory: Any) -> tuple[Any, ...]:
-    import viser
-
-    from pushbot.web_ui import WebUI, operator_url
+    from pushbot.web_ui import WebUI, make_server, operator_url
 
     if not 1 <= port <= 65535:
         raise InvalidInputError("--port must be within 1..65535")
     try:
-        server = viser.ViserServer(host=host, port=port, verbose=False)
+        server = make_server(host, port)
     except OSError as exc:
         raise InvalidInputError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
     operator = operator_factory()
@@ -163,12 +161,10 @@ def _demo(args: argparse.Namespace) -> int:
     server = ui = None
     if not args.headless:
         token = _check_host(args.host, None)
-        import viser
-
-        from pushbot.web_ui import operator_url
+        from pushbot.web_ui import make_server, operator_url
 
         try:  # claim the port before the minute of set-up, so a clash is said at once
-            server = viser.ViserServer(host=args.host, port=args.port, verbose=False)
+            server = make_server(args.host, args.port)
         except OSError as exc:
             raise InvalidInputError(f"cannot serve on {args.host}:{args.port}: {exc}") from None
         print(f"pushbot UI: {operator_url(args.host, server.get_port(), token)}", flush=True)

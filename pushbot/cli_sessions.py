@@ -6,6 +6,7 @@ import argparse
 import json
 import subprocess
 import sys
+import urllib.parse
 from pathlib import Path
 from typing import Any
 
@@ -69,13 +70,21 @@ def register(groups: Subparsers, formatter: type) -> None:
         help="open a .rrd recording in the rerun viewer, or print its pushes",
         formatter_class=formatter,
         epilog="examples:\n  pushbot review runs/session1/recording.rrd\n"
-        "  pushbot review runs/session1/trial/recording.rrd --summary",
+        "  pushbot review runs/session1/trial/recording.rrd --summary\n"
+        "  pushbot review runs/demo-0/demo.rrd --web --port 9090",
     )
     review.add_argument("recording", type=Path)
     review.add_argument(
         "--summary", action="store_true", help="print a table of the pushes (no viewer)"
     )
     review.add_argument("--json", action="store_true", help="with --summary: JSON rows")
+    review.add_argument(
+        "--web",
+        action="store_true",
+        help="serve rerun's web viewer instead of opening the native one "
+        "(for a machine without a display; open the URL it prints)",
+    )
+    review.add_argument("--port", type=int, default=9090, help="with --web: the viewer's port")
     review.set_defaults(run=_review)
 
 
@@ -195,5 +204,16 @@ def _review(args: argparse.Namespace) -> int:
             print(f"{len(rows)} pushes in {args.recording}")
         return 0
     viewer = [sys.executable, "-m", "rerun", str(args.recording)]
-    print(f"opening the rerun viewer: {' '.join(viewer)}")
-    return subprocess.call(viewer)
+    if args.web:
+        if not 1 <= args.port <= 65534:
+            raise InvalidInputError("--port must be within 1..65534")
+        grpc = args.port + 1
+        viewer[3:3] = ["--serve-web", "--web-viewer-port", str(args.port), "--port", str(grpc)]
+        proxy = urllib.parse.quote(f"rerun+http://localhost:{grpc}/proxy", safe="")
+        print(f"rerun web viewer: http://127.0.0.1:{args.port}?url={proxy} (Ctrl-C to stop)")
+    else:
+        print(f"opening the rerun viewer: {' '.join(viewer)}")
+    try:
+        return subprocess.call(viewer)
+    except KeyboardInterrupt:
+        return 0

@@ -7,8 +7,8 @@ Entities (base frame, metres):
 world/table, world/points, world/object/outline, world/target, world/tool_path
 world/heatmap                the map's contacts coloured by cost (dark = best)
 world/actions/representative, world/actions/efficient, world/actions/chosen   pusher paths
-camera/colour, camera/depth, camera/mask, topdown/mask
-outcome/{predicted,measured}/{dx,dy,dtheta_deg}, cost/chosen, distance_to_target_m
+camera/colour, camera/mask, depth, topdown/mask
+outcome/{predicted,measured}/{dx_mm,dy_mm,dtheta_deg}, cost/chosen, distance_to_target_mm
 push/summary                 one row per push (read back by `pushbot review --summary`)
 log                          text messages
 ```
@@ -52,12 +52,15 @@ def blueprint() -> Any:
         rrb.Horizontal(
             rrb.Spatial3DView(origin="/world", name="table"),
             rrb.Vertical(
-                rrb.Spatial2DView(origin="/camera", name="camera"),
+                rrb.Tabs(
+                    rrb.Spatial2DView(origin="/camera", name="camera + mask"),
+                    rrb.Spatial2DView(origin="/depth", name="depth"),
+                ),
                 rrb.Spatial2DView(origin="/topdown", name="top-down mask"),
             ),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin="/outcome", name="predicted vs measured"),
-                rrb.TimeSeriesView(origin="/distance_to_target_m", name="distance to target"),
+                rrb.TimeSeriesView(origin="/outcome", name="predicted vs measured (mm, °)"),
+                rrb.TimeSeriesView(origin="/distance_to_target_mm", name="distance to target (mm)"),
                 rrb.TextLogView(origin="/log", name="log"),
             ),
             column_shares=[3, 2, 2],
@@ -80,6 +83,14 @@ class Recorder(Observer):
         self.table_z = table_z
         self.offset = 0  # trial pushes follow the prior pushes on the timeline
         self.tool_path: list[np.ndarray] = []
+        # masks: the background clear, the object a translucent orange over the camera image
+        self.rec.log(
+            "/",
+            rr.AnnotationContext(
+                [(0, "background", (0, 0, 0, 0)), (1, "object", (255, 140, 0, 150))]
+            ),
+            static=True,
+        )
         self.rec.log(
             "world/table",
             rr.Boxes3D(
@@ -111,7 +122,7 @@ class Recorder(Observer):
         )
         if "colour" in a:
             self.rec.log("camera/colour", rr.Image(a["colour"]))
-            self.rec.log("camera/depth", rr.DepthImage(a["depth"], meter=1.0))
+            self.rec.log("depth", rr.DepthImage(a["depth"], meter=1.0))
             self.rec.log(
                 "camera/mask", rr.SegmentationImage((a["mask_image"] > 0).astype(np.uint8))
             )
@@ -180,12 +191,14 @@ class Recorder(Observer):
         predicted = np.asarray(record.get("predicted", [np.nan] * 3), dtype=float)
         predicted = np.r_[predicted[:2], math.degrees(predicted[2])]
         for name, values in (("measured", measured), ("predicted", predicted)):
-            for axis, v in zip(("dx", "dy", "dtheta_deg"), values, strict=False):
+            for axis, v in zip(
+                ("dx_mm", "dy_mm", "dtheta_deg"), values * [1000, 1000, 1], strict=True
+            ):
                 if np.isfinite(v):
                     self.rec.log(f"outcome/{name}/{axis}", rr.Scalars([float(v)]))
         distance = float(record.get("distance_m", np.nan))
         if np.isfinite(distance):
-            self.rec.log("distance_to_target_m", rr.Scalars([distance]))
+            self.rec.log("distance_to_target_mm", rr.Scalars([distance * 1000]))
         self.rec.log(
             SUMMARY_ENTITY,
             rr.AnyValues(

@@ -318,7 +318,12 @@ class WebUI(Observer):
         self._poller.join(2)
 
 
-def start_server(host: str, port: int, token: str | None) -> Any:
+def make_server(host: str, port: int) -> Any:
+    """A viser server on host:port, without viser's own banner (pushbot prints the address)."""
+    import contextlib
+    import io
+
     import viser
 
-    return viser.ViserServer(host=host, port=port, verbose=False)
+    with contextlib.redirect_stdout(io.StringIO()):
+        return viser.ViserServer(host=host, port=port, verbose=False)

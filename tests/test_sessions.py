@@ -126,7 +126,7 @@ def test_a_recording_reads_back_with_reruns_reader(tmp_path):
     recorder.on_message("hello")
     recorder.close()
     summary = str(RrdReader(str(tmp_path / "r.rrd")).store().summary())
-    for entity in ("/push/summary", "/outcome/measured/dx", "/log", "/world/table"):
+    for entity in ("/push/summary", "/outcome/measured/dx_mm", "/log", "/world/table"):
         assert entity in summary
     (row,) = read_summary(tmp_path / "r.rrd")
     assert row["phase"] == "prior" and abs(row["measured_dx"] - 0.02) < 1e-9

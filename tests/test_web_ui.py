@@ -15,7 +15,7 @@ import pytest
 
 from pushbot.operator import Operator
 from pushbot.rig import build_rig
-from pushbot.web_ui import WebUI, operator_url
+from pushbot.web_ui import WebUI, make_server, operator_url
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
@@ -44,13 +44,11 @@ def wait_for(condition, timeout: float = 60.0, what: str = "", log=None) -> None
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
-    import viser
-
     assert Path(CHROMIUM).exists(), "Chromium is missing: scripts/test.sh installs it"
     rig = build_rig(ROOT / "configs" / "sim.yaml")
     rig.connect()
     port = free_port()
-    server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
+    server = make_server("127.0.0.1", port)
     operator = Operator(rig, tmp_path_factory.mktemp("serve"), pushes=3)
     ui = WebUI(server, operator, token=TOKEN)
     operator.observer.observers.append(ui)

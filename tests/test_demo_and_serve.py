@@ -1,0 +1,96 @@
+"""`pushbot demo`, `pushbot serve` and `pushbot review --web` as a user runs them."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+from rerun.chunk import RrdReader
+
+from pushbot.cli import main
+from pushbot.recording import read_summary
+
+ROOT = Path(__file__).resolve().parents[1]
+SIM = ROOT / "configs" / "sim.yaml"
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_the_headless_demo_calibrates_and_reaches_a_30_cm_target(tmp_path, capsys):
+    out, result = tmp_path / "demo", tmp_path / "demo.json"
+    assert main(["demo", "--headless", "--seed", "0", "--out", str(out), "--json",
+                 str(result)]) == 0  # fmt: skip
+    lines = capsys.readouterr().out.strip().splitlines()
+    report = json.loads(result.read_text())
+    assert set(report) >= {"success", "pushes", "final_error_m", "recording"}
+    assert report["success"] and report["pushes"] <= 14 and report["final_error_m"] < 0.03
+    assert lines[-1] == f"recording: {report['recording']}"  # the path, printed last
+    assert any("hand-eye calibration in the stand-in" in line for line in lines)
+    assert (out / "handeye.yaml").exists() and "handeye: handeye.yaml" in (
+        out / "rig.yaml"
+    ).read_text()
+    rows = read_summary(Path(report["recording"]))
+    assert sum(r["phase"] == "prior" for r in rows) == 12
+    assert sum(r["phase"] == "plan" for r in rows) == report["pushes"]
+    start = json.loads((out / "priors" / "pushes.jsonl").read_text().splitlines()[-1])["after_pose"]
+    target = report["target"]
+    assert abs(((target[0] - start[0]) ** 2 + (target[1] - start[1]) ** 2) ** 0.5 - 0.3) < 1e-6
+    assert RrdReader(report["recording"]).blueprints  # the default blueprint is in the file
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--target", "east"], "--target must be X,Y"),
+    (["--record", "{tmp}/demo.mp4"], "--record must name a .rrd"),
+    (["--object", "no_such_shape"], "unknown shape"),
+    (["--host", "0.0.0.0"], "--token"),
+])  # fmt: skip
+def test_bad_demo_input_is_one_line(tmp_path, capsys, args, message):
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    assert main(["demo", "--out", str(tmp_path / "d"), *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
+    assert not (tmp_path / "d").exists()
+
+
+def test_serve_off_localhost_needs_a_token(capsys):
+    assert main(["serve", "--config", str(SIM), "--host", "0.0.0.0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--token" in err and "\n" not in err
+
+
+@pytest.mark.slow
+def test_serve_prints_its_address_serves_the_page_and_stops_cleanly(tmp_path):
+    port = free_port()
+    process = subprocess.Popen(
+        [sys.executable, "-m", "pushbot.cli", "serve", "--config", str(SIM), "--port", str(port),
+         "--out", str(tmp_path / "serve")],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    first = process.stdout.readline()
+    assert first.strip() == f"pushbot UI: http://127.0.0.1:{port}/"
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        try:
+            page = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5).read()
+            break
+        except OSError:
+            time.sleep(0.2)
+    assert b"<html" in page.lower() or b"<!doctype" in page.lower()
+    time.sleep(2)
+    process.send_signal(signal.SIGINT)
+    rest = process.communicate(timeout=60)[0]
+    assert process.returncode == 0
+    assert f"recording: {tmp_path / 'serve' / 'recording.rrd'}" in rest
