@@ -148,7 +148,7 @@ def _demo(args: argparse.Namespace) -> int:
     from pushbot.operator import Operator
     from pushbot.recording import read_summary, summary_table
     from pushbot.rig import build_rig
-    from pushbot.sessions import ProgressObserver
+    from pushbot.sessions import MessagePrinter, ProgressObserver
 
     check_target_spec(args.target)
     out = args.out or Path("runs") / f"demo-{args.seed}"
@@ -184,6 +184,8 @@ def _demo(args: argparse.Namespace) -> int:
         if args.headless:
             progress = ProgressObserver(12 + 14, "demo pushes")
             observers.append(progress)
+        else:
+            observers.append(MessagePrinter())
         operator = Operator(rig, out, observers, seed=args.seed, recording=recording)
         if server is not None:
             from pushbot.web_ui import WebUI

@@ -23,9 +23,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SIM_CONFIG = ROOT / "configs" / "sim.yaml"
 #: The demo's table: wider than configs/sim.yaml's so that a target 30 cm from wherever the
 #: priors leave the object fits inside it (5 cm in from its edges), within the arm's reach.
-WORKSPACE = ([0.15, -0.28, 0.0], [0.60, 0.28, 0.30])
+WORKSPACE = ([0.12, -0.30, 0.0], [0.60, 0.30, 0.30])
 #: Where the object starts: a region from which a 30 cm target fits the workspace.
-START_REGION = ((0.30, 0.34), (-0.10, -0.06))
+START_REGION = ((0.26, 0.30), (-0.14, -0.10))
 #: Objects whose centre of mass sits far off-centre tip over in the simulator (a known defect,
 #: docs/planning.md); the demo keeps it within this fraction of the shape's half-extent.
 MAX_COM_FRACTION = 0.3

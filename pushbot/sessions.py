@@ -11,7 +11,6 @@ Observers (the recorder, the web UI) are told of every look, plan and push.
 
 from __future__ import annotations
 
-import math
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -107,6 +106,13 @@ class ProgressObserver(Observer):
 
     def close(self) -> None:
         self.bar.close()
+
+
+class MessagePrinter(Observer):
+    """Prints a session's messages to the terminal (beside a UI that shows them too)."""
+
+    def on_message(self, text: str) -> None:
+        print(text, file=sys.stderr, flush=True)
 
 
 def _observers(observer: Observer | Sequence[Observer] | None) -> Observer:
@@ -241,7 +247,7 @@ def collect_priors_session(
         try:
             table.push(prior.contact, prior.normal, prior.angle, PUSH_LENGTH_M)
             current = look(table)
-        except DeviceError as exc:
+        except (DeviceError, InvalidInputError) as exc:  # a device, or the object lost from view
             raise _fault(log, table, PRIOR, index, exc) from None
         record = {"kind": PRIOR, "status": "done", "index": index, "after_pose": current.view.pose,
                   "after_view": log.save_view(f"prior-{index:03d}-after", current.arrays),
@@ -283,16 +289,20 @@ def target_from_spec(
             raise InvalidInputError(f"--target must be X,Y in metres, got {spec!r}") from None
         target = np.array([x, y])
     else:
-        rng = np.random.default_rng(seed)
-        margin = 0.05
-        lo = np.array(limits.workspace_min[:2]) + margin
-        hi = np.array(limits.workspace_max[:2]) - margin
-        for angle in rng.permutation(np.radians(np.arange(0, 360, 5))):
-            target = pose[:2] + distance * np.array([math.cos(angle), math.sin(angle)])
-            if np.all(target >= lo) and np.all(target <= hi):
-                break
-        else:
-            raise InvalidInputError(f"no target {distance} m from the object fits the workspace")
+        # of the directions whose target lies inside the workspace, one of those (seeded) that
+        # keep the target nearly as far from the edges as the best: room to push around it
+        lo, hi = np.array(limits.workspace_min[:2]), np.array(limits.workspace_max[:2])
+        angles = np.radians(np.arange(0, 360, 5))
+        targets = pose[:2] + distance * np.c_[np.cos(angles), np.sin(angles)]
+        clearance = np.minimum(targets - lo, hi - targets).min(axis=1)
+        if clearance.max() < 0.05:
+            raise InvalidInputError(
+                f"no target {distance} m from the object at "
+                f"({pose[0]:.3f}, {pose[1]:.3f}) fits 5 cm inside the "
+                "workspace: move the object or give --target"
+            )
+        good = np.flatnonzero(clearance >= clearance.max() - 0.02)
+        target = targets[int(np.random.default_rng(seed).choice(good))]
     if not np.all(np.isfinite(target)):
         raise InvalidInputError("--target must be finite")
     (x0, y0, _), (x1, y1, _) = limits.workspace_min, limits.workspace_max
@@ -385,7 +395,7 @@ def trial_session(
         try:
             trial.execute(planned)
             current = look_from_last(table, trial.view)
-        except DeviceError as exc:
+        except (DeviceError, InvalidInputError) as exc:
             raise _fault(log, table, PLAN, index, exc) from None
         except (SimulationError, SafetyError) as exc:  # tipped over / a push refused: it ends
             log.append({"kind": PLAN, "status": "fault", "index": index, "error": str(exc)})
