@@ -179,6 +179,29 @@ def _fault(log: SessionLog, table: RigTable, kind: str, index: int, exc: Excepti
                         f"{log.directory}: fix the cause and re-run with --resume")  # fmt: skip
 
 
+def _start(log: SessionLog, table: RigTable, kind: str, index: int, current: Look,
+           view_path: str | None, push: Any, **fields: Any) -> dict[str, Any]:  # fmt: skip
+    """Record a push before it moves anything (its view saved unless already on disk)."""
+    record = {"kind": kind, "status": "started", "index": index,
+              "before_pose": current.view.pose, "contact": push.contact, "normal": push.normal,
+              "angle": push.angle, "start": push.start, "end": push.end,
+              "length": PUSH_LENGTH_M, **fields, "sim_pose_before": _sim_pose(table),
+              "before_view": view_path or log.save_view(f"{kind}-{index:03d}-before",
+                                                        current.arrays)}  # fmt: skip
+    log.append(record)
+    return record
+
+
+def _finish(log: SessionLog, table: RigTable, kind: str, index: int, current: Look,
+            **fields: Any) -> dict[str, Any]:  # fmt: skip
+    """Record a push's measured outcome and the look after it."""
+    record = {"kind": kind, "status": "done", "index": index, "after_pose": current.view.pose,
+              **fields, "after_view": log.save_view(f"{kind}-{index:03d}-after", current.arrays),
+              "sim_pose_after": _sim_pose(table)}  # fmt: skip
+    log.append(record)
+    return record
+
+
 def _complete_pending(
     log: SessionLog, kind: str, pending: dict[str, Any] | None, now: Look, obs: Observer,
     table: RigTable,
@@ -228,31 +251,13 @@ def collect_priors_session(
     current_path = None  # the latest look's file: the next push's before view
     while valid < pushes and should_continue():
         prior = plan_prior(current.view, np.random.default_rng([seed, index]))
-        started = {
-            "kind": PRIOR,
-            "status": "started",
-            "index": index,
-            "before_pose": current.view.pose,
-            "contact": prior.contact,
-            "normal": prior.normal,
-            "angle": prior.angle,
-            "start": prior.start,
-            "end": prior.end,
-            "length": PUSH_LENGTH_M,
-            "sim_pose_before": _sim_pose(table),
-            "before_view": current_path
-            or log.save_view(f"prior-{index:03d}-before", current.arrays),
-        }
-        log.append(started)
+        started = _start(log, table, PRIOR, index, current, current_path, prior)
         try:
             table.push(prior.contact, prior.normal, prior.angle, PUSH_LENGTH_M)
             current = look(table)
         except (DeviceError, InvalidInputError) as exc:  # a device, or the object lost from view
             raise _fault(log, table, PRIOR, index, exc) from None
-        record = {"kind": PRIOR, "status": "done", "index": index, "after_pose": current.view.pose,
-                  "after_view": log.save_view(f"prior-{index:03d}-after", current.arrays),
-                  "sim_pose_after": _sim_pose(table)}  # fmt: skip
-        log.append(record)
+        record = _finish(log, table, PRIOR, index, current)
         current_path = record["after_view"]
         obs.on_look(index + 1, current)
         obs.on_prior({**started, **record})
@@ -373,25 +378,10 @@ def trial_session(
         if not should_continue():  # (the UI waits here for step / run)
             break
         before = trial.pose.copy()
-        started = {
-            "kind": PLAN,
-            "status": "started",
-            "index": index,
-            "before_pose": before,
-            "contact": planned.contact,
-            "normal": planned.normal,
-            "angle": planned.angle,
-            "start": planned.start,
-            "end": planned.end,
-            "predicted": planned.predicted,
-            "predicted_std": planned.predicted_std,
-            "cost": planned.cost,
-            "target": goal,
-            "sim_pose_before": _sim_pose(table),
-            "before_view": current_path
-            or log.save_view(f"plan-{index:03d}-before", current.arrays),
-        }
-        log.append(started)
+        started = _start(log, table, PLAN, index, current, current_path, planned,
+                         before_pose=before, predicted=planned.predicted,
+                         predicted_std=planned.predicted_std, cost=planned.cost,
+                         target=goal)  # fmt: skip
         try:
             trial.execute(planned)
             current = look_from_last(table, trial.view)
@@ -402,11 +392,8 @@ def trial_session(
             obs.on_message(f"trial ended: {exc}")
             break
         measured = np.r_[trial.pose[:2] - before[:2], trial.pose[2] - before[2]]
-        record = {"kind": PLAN, "status": "done", "index": index, "after_pose": trial.pose,
-                  "measured": measured, "distance_m": trial.distance,
-                  "after_view": log.save_view(f"plan-{index:03d}-after", current.arrays),
-                  "sim_pose_after": _sim_pose(table)}  # fmt: skip
-        log.append(record)
+        record = _finish(log, table, PLAN, index, current, after_pose=trial.pose,
+                         measured=measured, distance_m=trial.distance)  # fmt: skip
         current_path = record["after_view"]
         obs.on_look(index + 1, current)
         obs.on_push({**started, **record}, trial)
