@@ -66,10 +66,24 @@ def register(groups: Subparsers, formatter: type) -> None:
     )
     demo.add_argument("--host", default="127.0.0.1")
     demo.add_argument("--port", type=int, default=8080)
+    demo.add_argument("--token", help="operator token (required off 127.0.0.1)")
     demo.add_argument(
         "--exit", action="store_true", help="with the UI: stop serving when the demo is done"
     )
     demo.set_defaults(run=_demo)
+
+
+def _raise_fault(operator: Any) -> None:
+    """A device fault that ended the operator's job ends the demo too (exit code 3)."""
+    from hardware.errors import SessionFault
+
+    if isinstance(operator.error, SessionFault):
+        raise operator.error
+
+
+def _check_port(port: int) -> None:
+    if not 1 <= port <= 65535:
+        raise InvalidInputError("--port must be within 1..65535")
 
 
 def _check_host(host: str, token: str | None) -> str | None:
@@ -93,8 +107,6 @@ def _check_host(host: str, token: str | None) -> str | None:
 def _start_ui(host: str, port: int, token: str | None, operator_factory: Any) -> tuple[Any, ...]:
     from pushbot.web_ui import WebUI, make_server, operator_url
 
-    if not 1 <= port <= 65535:
-        raise InvalidInputError("--port must be within 1..65535")
     try:
         server = make_server(host, port)
     except OSError as exc:
@@ -110,6 +122,7 @@ def _serve(args: argparse.Namespace) -> int:
     from pushbot.rig import build_rig
 
     token = _check_host(args.host, args.token)
+    _check_port(args.port)
     if not 1 <= args.pushes <= 100:
         raise InvalidInputError("--pushes must be within 1..100")
     checkpoints: dict[str, Path | None] = {SHIPPED: None}
@@ -144,6 +157,7 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from pushbot.cli_sessions import check_seed
     from pushbot.demo import calibrate, check_target_spec, pick_object, target_after_priors
     from pushbot.operator import Operator
     from pushbot.recording import read_summary, summary_table
@@ -151,6 +165,8 @@ def _demo(args: argparse.Namespace) -> int:
     from pushbot.sessions import MessagePrinter, ProgressObserver
 
     check_target_spec(args.target)
+    check_seed(args.seed)
+    _check_port(args.port)
     out = args.out or Path("runs") / f"demo-{args.seed}"
     if (out / "priors").exists():
         raise InvalidInputError(f"{out} holds an earlier demo run: remove it or give --out")
@@ -158,9 +174,9 @@ def _demo(args: argparse.Namespace) -> int:
     if recording.suffix != ".rrd":
         raise InvalidInputError(f"--record must name a .rrd file, got {recording}")
     obj = pick_object(args.seed, args.object)
-    server = ui = None
+    server = ui = token = None
     if not args.headless:
-        token = _check_host(args.host, None)
+        token = _check_host(args.host, args.token)
         from pushbot.web_ui import make_server, operator_url
 
         try:  # claim the port before the minute of set-up, so a clash is said at once
@@ -190,10 +206,11 @@ def _demo(args: argparse.Namespace) -> int:
         if server is not None:
             from pushbot.web_ui import WebUI
 
-            ui = WebUI(server, operator)
+            ui = WebUI(server, operator, token)
             operator.observer.observers.append(ui)
         operator.collect_priors()
         operator.wait()
+        _raise_fault(operator)
         if not operator.set_target(target_after_priors(operator, args.target, args.seed)):
             raise InvalidInputError("the target is outside the workspace: unreachable")
         operator.plan()
@@ -201,6 +218,7 @@ def _demo(args: argparse.Namespace) -> int:
             time.sleep(0.05)
         operator.run()
         operator.wait()
+        _raise_fault(operator)
         if progress is not None:
             progress.close()
         trial = operator.trial

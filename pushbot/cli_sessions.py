@@ -10,6 +10,8 @@ import urllib.parse
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from hardware.errors import InvalidInputError
 
 Subparsers = Any  # argparse's private _SubParsersAction
@@ -88,6 +90,11 @@ def register(groups: Subparsers, formatter: type) -> None:
     review.set_defaults(run=_review)
 
 
+def check_seed(seed: int) -> None:
+    if not 0 <= seed < 2**32:
+        raise InvalidInputError("--seed must be within 0..2^32-1")
+
+
 def _connected_table(config: Path) -> tuple[Any, Any]:
     from pushbot.planning_trial import RigTable
     from pushbot.rig import build_rig
@@ -103,6 +110,7 @@ def _collect(args: argparse.Namespace) -> int:
 
     if not 1 <= args.pushes <= 100:
         raise InvalidInputError("--pushes must be within 1..100")
+    check_seed(args.seed)
     prepare_session(args.out, "priors", args.resume)  # refuse before the rig moves
     rig, table = _connected_table(args.config)
     recorder = Recorder(args.out / "recording.rrd", f"priors-{args.out.name}",
@@ -150,6 +158,15 @@ def _trial(args: argparse.Namespace) -> int:
     if not 1 <= args.max_steps <= 100 or not 0.005 <= args.threshold <= 0.2:
         raise InvalidInputError("needs 1 <= --max-steps <= 100 and 0.005 <= --threshold <= 0.2")
     out = args.out or args.priors / "trial"
+    check_seed(args.seed)
+    if not 0.02 <= args.distance <= 1.0:  # also refuses nan
+        raise InvalidInputError("--distance must be within 0.02..1 m")
+    if args.target is not None:  # the format and the workspace, before anything connects
+        from hardware.config import load_rig_config
+        from pushbot.sessions import target_from_spec
+
+        limits = load_rig_config(args.config).safety
+        target_from_spec(args.target, np.zeros(3), args.distance, limits)
     priors = open_priors(args.priors)
     prepare_session(out, "trial", args.resume)
     predictor = AffordancePredictor.from_checkpoint(args.checkpoint)

@@ -30,6 +30,7 @@ from pushbot.sessions import (
     collect_priors_session,
     look,
     open_priors,
+    open_trial,
     trial_session,
 )
 
@@ -54,7 +55,7 @@ class Operator:
         self.root = Path(root)
         self.root.mkdir(parents=True, exist_ok=True)
         self.recorder = Recorder(
-            recording or self.root / "recording.rrd",
+            recording or _fresh(self.root / "recording.rrd"),
             f"pushbot-{self.root.name}",
             rig.config.safety.table_z,
         )
@@ -72,6 +73,9 @@ class Operator:
         self._allowed = 0.0
         self._cancel = False
         self._job: threading.Thread | None = None
+        self._jobs = threading.Lock()
+        #: The error that ended the last job, if any (a `SessionFault` for a device fault).
+        self.error: PushbotError | None = None
         self._pushes_recorded = 0
 
     # ---- jobs -------------------------------------------------------------------------------
@@ -80,18 +84,12 @@ class Operator:
         return self._job is not None and self._job.is_alive()
 
     def _submit(self, name: str, work: Callable[[], None]) -> bool:
-        if self.busy:
-            self.say(f"busy ({self.state}): {name} not started")
-            return False
-
-        with self._gate:  # a new job starts uncancelled (an e-stop cancels the one under way)
-            self._cancel, self._allowed = False, 0
 
         def run() -> None:
-            self.state = name
             try:
                 work()
             except PushbotError as exc:
+                self.error = exc
                 self.say(f"{name} stopped: {exc}")
             except Exception as exc:  # a bug: say it in the log rather than die silently
                 self.say(f"{name} failed: {type(exc).__name__}: {exc}")
@@ -100,8 +98,15 @@ class Operator:
                 self.state = "idle"
                 self.observer.on_message(f"ready ({name} ended)")
 
-        self._job = threading.Thread(target=run, name=f"pushbot-{name}", daemon=True)
-        self._job.start()
+        with self._jobs:  # one job at a time, even with clicks from several tabs at once
+            if self.busy:
+                self.say(f"busy ({self.state}): {name} not started")
+                return False
+            with self._gate:  # a new job starts uncancelled (an e-stop cancels the one under way)
+                self._cancel, self._allowed = False, 0
+            self.state, self.error = name, None
+            self._job = threading.Thread(target=run, name=f"pushbot-{name}", daemon=True)
+            self._job.start()
         return True
 
     def wait(self, timeout: float | None = None) -> None:
@@ -155,21 +160,17 @@ class Operator:
             target = f"{self.target[0]},{self.target[1]}"
             x, y = self.target
             self.say(f"trial {self.trials}: planning to ({x:.3f}, {y:.3f}) m with {self.planner}")
-            log, trial = trial_session(
-                self.table,
-                predictor,
-                priors,
-                directory,
-                target,
-                planner=self.planner,
-                config=self.config,
-                seed=self.seed + self.trials,
-                observer=self.observer,
-                should_continue=self._permission,
-            )
+            try:
+                log, trial = trial_session(self.table, predictor, priors, directory, target,
+                                           planner=self.planner, config=self.config,
+                                           seed=self.seed + self.trials, observer=self.observer,
+                                           should_continue=self._permission,
+                                           retarget=lambda: self.target)  # fmt: skip
+            finally:  # the next trial's pushes go after these on the recording's timeline
+                if (directory / "pushes.jsonl").exists():
+                    steps, pending = open_trial(directory).pushes(PLAN)
+                    self._pushes_recorded += len(steps) + (pending is not None)
             self.trial = trial
-            steps, _ = log.pushes(PLAN)
-            self._pushes_recorded += len(steps)
             word = "reached the target" if trial.success else "stopped"
             self.say(
                 f"trial {self.trials} {word}: {trial.steps} pushes, "
@@ -240,16 +241,15 @@ class Operator:
         self.say("emergency stop cleared")
 
     def set_target(self, xy: np.ndarray) -> bool:
-        """A new target (table frame), refused outside the workspace; a running trial follows."""
+        """A new target (table frame), refused outside the workspace; a trial under way takes
+        it between pushes (and records it)."""
         limits = self.rig.config.safety
         (x0, y0, _), (x1, y1, _) = limits.workspace_min, limits.workspace_max
         x, y = float(xy[0]), float(xy[1])
         if not (x0 <= x <= x1 and y0 <= y <= y1):
             self.say(f"target ({x:.3f}, {y:.3f}) is outside the workspace: unreachable")
             return False
-        self.target = np.array([x, y])
-        if self.trial is not None and not self.trial.done:
-            self.trial.target = self.target.copy()
+        self.target = np.array([x, y])  # a trial under way takes it before its next push
         return True
 
     def close(self) -> None:
@@ -268,3 +268,13 @@ class _TrialWatch(Observer):
 
     def on_map(self, trial: Trial) -> None:
         self.operator.trial = trial
+
+
+def _fresh(path: Path) -> Path:
+    """`path`, or path-2, path-3, ... where an earlier run's recording is already there."""
+    n = 1
+    candidate = path
+    while candidate.exists():
+        n += 1
+        candidate = path.with_name(f"{path.stem}-{n}{path.suffix}")
+    return candidate

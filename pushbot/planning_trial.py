@@ -39,6 +39,8 @@ from sim_backend.properties import ObjectProperties
 PUSH_LENGTH_M = 0.03
 #: The first look's search grid over the workspace (m).
 SEARCH_STEP_M = 0.06
+#: How far from its last position a tracked object is looked for before it counts as lost.
+SEARCH_RADIUS_M = 0.15
 #: A simulated object tilted more than this has tipped over.
 MAX_TILT_DEG = 10.0
 
@@ -374,10 +376,13 @@ class RigTable:
         return ToolPose.pointing_down(x, y, limits.table_z + self.look_height)
 
     def observe(self) -> View:
-        """The object as the camera sees it from above its last position. The first look
-        searches the workspace (a 6 cm grid, nearest first) until the object is wholly in view."""
-        if self.tracker.theta is not None:
+        """The object as the camera sees it from above its last position. Where it is not (the
+        first look, or it moved), the workspace is searched: a 6 cm grid, nearest first (within
+        15 cm once tracked), until the object is wholly in view."""
+        try:
             return self._observe()
+        except InvalidInputError:
+            pass
         limits = self.rig.config.safety
         (x0, y0, _), (x1, y1, _) = limits.workspace_min, limits.workspace_max
         grid = np.stack(
@@ -387,7 +392,10 @@ class RigTable:
             -1,
         ).reshape(-1, 2)
         start = self.last_xy.copy()
-        spots = [start, *grid[np.argsort(np.linalg.norm(grid - start, axis=1))]]
+        distance = np.linalg.norm(grid - start, axis=1)
+        if self.tracker.theta is not None:  # tracked so far: it cannot have gone far
+            grid, distance = grid[distance < SEARCH_RADIUS_M], distance[distance < SEARCH_RADIUS_M]
+        spots = grid[np.argsort(distance)]
         last: Exception | None = None
         for spot in spots:
             self.last_xy = np.asarray(spot, dtype=float)  # the camera over this table point

@@ -29,20 +29,9 @@ from pushbot.session_log import SessionLog
 from pushbot.sessions import Look, Observer
 
 SUMMARY_ENTITY = "/push/summary"
-SUMMARY_COLUMNS = (
-    "push",
-    "phase",
-    "index",
-    "angle_deg",
-    "predicted_dx",
-    "predicted_dy",
-    "predicted_dtheta_deg",
-    "measured_dx",
-    "measured_dy",
-    "measured_dtheta_deg",
-    "cost",
-    "distance_m",
-)
+SUMMARY_COLUMNS = ("push", "phase", "index", "angle_deg", "predicted_dx", "predicted_dy",
+                   "predicted_dtheta_deg", "measured_dx", "measured_dy", "measured_dtheta_deg",
+                   "cost", "distance_m", "interrupted")  # fmt: skip
 
 
 def blueprint() -> Any:
@@ -60,7 +49,12 @@ def blueprint() -> Any:
             ),
             rrb.Vertical(
                 rrb.TimeSeriesView(origin="/outcome", name="predicted vs measured (mm, °)"),
-                rrb.TimeSeriesView(origin="/distance_to_target_mm", name="distance to target (mm)"),
+                rrb.Tabs(
+                    rrb.TimeSeriesView(
+                        origin="/distance_to_target_mm", name="distance to target (mm)"
+                    ),
+                    rrb.TimeSeriesView(origin="/cost", name="cost of the chosen push"),
+                ),
                 rrb.TextLogView(origin="/log", name="log"),
             ),
             column_shares=[3, 2, 2],
@@ -275,7 +269,7 @@ def read_summary(path: Path) -> list[dict[str, Any]]:
 
 
 def summary_table(rows: list[dict[str, Any]]) -> str:
-    """The pushes as an aligned text table (mm and degrees)."""
+    """The pushes as an aligned text table (mm and degrees; `!` marks an interrupted push)."""
     header = (
         f"{'push':>4} {'phase':<6} {'angle°':>7} {'pred dx,dy mm':>15} {'pred dθ°':>8} "
         f"{'meas dx,dy mm':>15} {'meas dθ°':>8} {'cost':>6} {'to target mm':>12}"
@@ -290,9 +284,12 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
     def num(v: Any, fmt: str) -> str:
         return "-" if v is None or not math.isfinite(v) else format(v, fmt)
 
+    def phase(r: dict[str, Any]) -> str:  # an interrupted push: not a prior
+        return str(r.get("phase", "")) + ("!" if r.get("interrupted") else "")
+
     for r in rows:
         lines.append(
-            f"{r.get('push', 0):>4} {r.get('phase', ''):<6} {num(r.get('angle_deg'), '+.0f'):>7} "
+            f"{r.get('push', 0):>4} {phase(r):<6} {num(r.get('angle_deg'), '+.0f'):>7} "
             f"{mm(r.get('predicted_dx'), r.get('predicted_dy')):>15} "
             f"{num(r.get('predicted_dtheta_deg'), '+.1f'):>8} "
             f"{mm(r.get('measured_dx'), r.get('measured_dy')):>15} "

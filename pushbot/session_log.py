@@ -78,23 +78,31 @@ class SessionLog:
         return self.directory / RECORDING_FILE
 
     def _read_records(self) -> list[dict[str, Any]]:
-        """The records on disk; a last line cut short by a kill is dropped (and cut off)."""
+        """The records on disk. Only the last line can be cut short by a kill: unterminated, it
+        is kept when whole (and terminated) and dropped when not; a bad line before it is
+        corruption and refused."""
         if not self.log_path.exists():
             return []
         data = self.log_path.read_bytes()
-        records, good = [], 0
-        for line in data.split(b"\n"):
+        lines = data.split(b"\n")
+        tail = lines.pop()  # b"" when the file ends with a newline
+        records = []
+        for number, line in enumerate(lines, 1):
             if not line.strip():
-                good += len(line) + 1
                 continue
             try:
                 records.append(json.loads(line))
             except json.JSONDecodeError:
-                break
-            good += len(line) + 1
-        if good < len(data):
-            with open(self.log_path, "r+b") as f:
-                f.truncate(min(good, len(data)))
+                raise InvalidInputError(f"{self.log_path}: line {number} is corrupt; the session "
+                                        "cannot be resumed safely") from None  # fmt: skip
+        if tail.strip():
+            try:
+                records.append(json.loads(tail))
+                with open(self.log_path, "ab") as f:  # whole: terminate it
+                    f.write(b"\n")
+            except json.JSONDecodeError:
+                with open(self.log_path, "r+b") as f:  # cut short by a kill: drop it
+                    f.truncate(len(data) - len(tail))
         return records
 
     def append(self, record: dict[str, Any]) -> None:

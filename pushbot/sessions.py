@@ -11,6 +11,7 @@ Observers (the recorder, the web UI) are told of every look, plan and push.
 
 from __future__ import annotations
 
+import json
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -125,9 +126,17 @@ def _observers(observer: Observer | Sequence[Observer] | None) -> Observer:
 
 def prepare_session(directory: Path, kind: str, resume: bool) -> None:
     """Refuse a wrong directory before anything moves (what `SessionLog` would refuse)."""
-    exists = (Path(directory) / META_FILE).exists()
+    meta = Path(directory) / META_FILE
+    exists = meta.exists()
     if resume and not exists:
         raise InvalidInputError(f"{directory}: no session to resume; start one without --resume")
+    if resume:
+        try:
+            found = json.loads(meta.read_text()).get("kind")
+        except (OSError, ValueError) as exc:
+            raise InvalidInputError(f"{meta}: unreadable session file ({exc})") from None
+        if found != kind:
+            raise InvalidInputError(f"{directory} holds a {found} session, not a {kind} one")
     if not resume and exists:
         raise InvalidInputError(f"{directory} already holds a session: continue it with "
                                 "--resume or choose another directory")  # fmt: skip
@@ -143,25 +152,49 @@ def _sim_pose(table: RigTable) -> list[float] | None:
     return None if scene is None else [float(v) for v in scene.object_pose()]
 
 
-def _restore(table: RigTable, log: SessionLog, records: list[dict[str, Any]]) -> None:
-    """Continue where a killed run stopped: the tracker's reference, and in the stand-in the
-    object where it last was (a real object simply stays where it is)."""
-    reference = log.load_view("views/reference.npz")
-    last = next(r for r in reversed(records) if "after_pose" in r or "before_pose" in r)
+def _last_pose(records: list[dict[str, Any]]) -> dict[str, Any] | None:
+    return next((r for r in reversed(records) if "after_pose" in r or "before_pose" in r), None)
+
+
+def _restore(table: RigTable, reference: dict[str, np.ndarray], last: dict[str, Any]) -> None:
+    """A fresh process continuing a session: the tracker's reference and last θ, and in the
+    stand-in the object where the record last saw it (a real object simply stays there). A
+    process that is already tracking (the UI's) keeps its own, live state."""
+    if table.tracker.theta is not None:
+        return
     pose = last.get("after_pose", last.get("before_pose"))
     table.tracker.restore(reference["mask_topdown"], float(reference["theta"][0]), float(pose[2]))
-    table.last_xy = np.asarray(pose[:2])
+    table.last_xy = np.asarray(pose[:2], dtype=float)
     sim = last.get("sim_pose_after", last.get("sim_pose_before"))
     if table.rig.scene is not None and sim is not None:
         table.rig.scene.place_object(np.asarray(sim))
 
 
-def _first_look(table: RigTable, log: SessionLog, obs: Observer, step: int) -> Look:
-    records = log.records
-    if records:
-        _restore(table, log, records)
-    first = look(table)
-    if not records:  # the tracker's reference, kept for resumed runs and trials
+def _first_look(
+    table: RigTable, log: SessionLog, obs: Observer, step: int,
+    reference_from: tuple[SessionLog, dict[str, Any]] | None = None,
+) -> Look:  # fmt: skip
+    """The session's first look in this process, continuing its records (or, for a new trial,
+    those of its priors: `reference_from`)."""
+    last = _last_pose(log.records)
+    if last is not None:
+        _restore(table, log.load_view("views/reference.npz"), last)
+    elif reference_from is not None:
+        source, source_last = reference_from
+        reference = source.load_view("views/reference.npz")
+        _restore(table, reference, source_last)
+        log.save_view("reference", reference)
+    try:
+        first = look(table)
+    except (DeviceError, InvalidInputError) as exc:
+        try:
+            table.rig.pusher.stop()
+        except PushbotError:
+            pass
+        raise SessionFault(f"{exc} at the session's first look; nothing was pushed, the records "
+                           f"in {log.directory} are intact: fix the cause and re-run with "
+                           "--resume") from None  # fmt: skip
+    if not (log.directory / "views" / "reference.npz").exists():  # kept for resumes, trials
         log.save_view("reference", {"mask_topdown": first.arrays["mask_topdown"],
                                     "theta": np.array([first.view.pose[2]])})  # fmt: skip
     obs.on_look(step, first)
@@ -255,7 +288,8 @@ def collect_priors_session(
         try:
             table.push(prior.contact, prior.normal, prior.angle, PUSH_LENGTH_M)
             current = look(table)
-        except (DeviceError, InvalidInputError) as exc:  # a device, or the object lost from view
+        except (DeviceError, InvalidInputError, SafetyError, SimulationError) as exc:
+            # a device, the object lost from view, a refused push, a tipped object
             raise _fault(log, table, PRIOR, index, exc) from None
         record = _finish(log, table, PRIOR, index, current)
         current_path = record["after_view"]
@@ -280,6 +314,11 @@ def session_priors(log: SessionLog, reference: np.ndarray) -> dict[str, np.ndarr
 def open_priors(directory: Path) -> SessionLog:
     """An existing prior-push session, for a trial."""
     return SessionLog(directory, {"kind": "priors"}, resume=True)
+
+
+def open_trial(directory: Path) -> SessionLog:
+    """An existing trial's records."""
+    return SessionLog(directory, {"kind": "trial"}, resume=True)
 
 
 def target_from_spec(
@@ -331,9 +370,11 @@ def trial_session(
     observer: Observer | Sequence[Observer] | None = None,
     should_continue: Callable[[], bool] = lambda: True,
     before: Callable[[SessionLog], None] | None = None,
+    retarget: Callable[[], np.ndarray | None] | None = None,
 ) -> tuple[SessionLog, Trial]:
     """From a prior session's priors, push to the target until success or the push limit,
-    recording every step like the priors."""
+    recording every step like the priors. `retarget()` may return a new target (the UI's),
+    taken between pushes."""
     obs = _observers(observer)
     priors_log = open_priors(priors_dir)
     done_priors, _ = priors_log.pushes(PRIOR)
@@ -345,23 +386,14 @@ def trial_session(
     if before is not None:
         before(log)
     steps, pending = log.pushes(PLAN)
-    if not log.records:  # the trial continues the priors' tracking (same θ frame)
-        reference = priors_log.load_view("views/reference.npz")
-        last = done_priors[-1]
-        table.tracker.restore(reference["mask_topdown"], float(reference["theta"][0]),
-                              float(last["after_pose"][2]))  # fmt: skip
-        table.last_xy = np.asarray(last["after_pose"][:2])
-        log.save_view("reference", reference)
-        current = look(table)
-        obs.on_look(0, current)
-    else:
-        current = _first_look(table, log, obs, len(steps))
+    # a new trial continues its priors' tracking (the same θ frame); a resumed one its own
+    current = _first_look(table, log, obs, len(steps), (priors_log, done_priors[-1]))
     _complete_pending(log, PLAN, pending, current, obs, table)
     steps, _ = log.pushes(PLAN)
     priors = {"view": current.view, **session_priors(priors_log, current.view.pose)}
     set_targets = [r["target"] for r in log.records if r["kind"] == "target"]
-    if set_targets:  # resumed: the same target
-        goal = np.asarray(set_targets[0], dtype=float)
+    if set_targets:  # resumed: the latest target
+        goal = np.asarray(set_targets[-1], dtype=float)
     else:
         goal = target_from_spec(target, current.view.pose, distance, table.rig.config.safety, seed)
         log.append({"kind": "target", "status": "set", "index": 0, "target": goal})
@@ -372,16 +404,33 @@ def trial_session(
     obs.on_map(trial)
     index = max([r["index"] for r in steps], default=-1) + 1
     current_path = None
+
+    def retargeted() -> bool:
+        """A new target from the operator, taken between pushes and recorded."""
+        new = retarget() if retarget is not None else None
+        if new is None or np.allclose(new, trial.target):
+            return False
+        trial.target = np.asarray(new, dtype=float)
+        log.append({"kind": "target", "status": "set", "index": index, "target": trial.target})
+        obs.on_map(trial)
+        return True
+
     while not trial.done:
+        retargeted()
         planned = trial.plan()
         obs.on_plan(index, trial, planned)
         if not should_continue():  # (the UI waits here for step / run)
             break
+        if retargeted():  # moved while waiting: push toward the new target
+            if trial.done:
+                break
+            planned = trial.plan()
+            obs.on_plan(index, trial, planned)
         before = trial.pose.copy()
         started = _start(log, table, PLAN, index, current, current_path, planned,
                          before_pose=before, predicted=planned.predicted,
                          predicted_std=planned.predicted_std, cost=planned.cost,
-                         target=goal)  # fmt: skip
+                         target=trial.target)  # fmt: skip
         try:
             trial.execute(planned)
             current = look_from_last(table, trial.view)

@@ -9,6 +9,7 @@ must be opened as `http://HOST:PORT/?websocket=ws://HOST:PORT/?token=TOKEN` (vis
 from __future__ import annotations
 
 import secrets
+import socket
 import threading
 import time
 import urllib.parse
@@ -27,7 +28,7 @@ LOG_LINES = 12
 
 def operator_url(host: str, port: int, token: str | None) -> str:
     """The address to open (with the token for operators where one is needed)."""
-    shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
+    shown = socket.gethostname() if host in ("0.0.0.0", "::") else host  # reachable by name
     base = f"http://{shown}:{port}/"
     if not token:
         return base
@@ -53,6 +54,8 @@ class WebUI(Observer):
         self.server, self.operator, self.token = server, operator, token
         self.authorised: set[int] = set()
         self.lines: list[str] = []
+        self._log_lock = threading.Lock()
+        self._shown: dict[tuple[int, str], Any] = {}
         self.show_uncertainty = False
         self._last_plan: tuple[Trial, PlannedPush] | None = None
         self._history: list[np.ndarray] = []
@@ -157,6 +160,10 @@ class WebUI(Observer):
 
     def _set_target(self, client_id: int, xy: np.ndarray) -> None:
         if not self._allowed(client_id, "set the target"):
+            current = self.operator.target  # put the marker back where the operator has it
+            if current is not None:
+                self.target.position = (float(current[0]), float(current[1]), self.table_z + 0.004)
+            self.target.visible = current is not None
             return
         if self.operator.set_target(xy):
             self.target.position = (float(xy[0]), float(xy[1]), self.table_z + 0.004)
@@ -187,6 +194,14 @@ class WebUI(Observer):
             self.log = gui.add_markdown("")
 
         self.estop.on_click(lambda _: self.operator.emergency_stop())  # no token: anyone may
+        self._setting(
+            self.pushes,
+            "change the prior pushes",
+            lambda v: setattr(self.operator, "pushes", int(v)),
+        )
+        self._setting(self.model, "change the model", lambda v: setattr(self.operator, "model", v))
+        self._setting(self.planner, "change the planner",
+                      lambda v: setattr(self.operator, "planner", v))  # fmt: skip
         self._control(self.clear, "clear the e-stop", self.operator.clear_emergency_stop)
         self._control(self.collect, "collect priors", self._collect)
         self._control(self.plan, "plan", self._plan)
@@ -201,6 +216,20 @@ class WebUI(Observer):
             if self._last_plan is not None:
                 self._draw_plan(*self._last_plan)
 
+    def _setting(self, handle: Any, what: str, apply: Any) -> None:
+        """An input only token holders may change: anyone else's change is put back."""
+        kept = [handle.value]
+
+        @handle.on_update
+        def _(event: Any) -> None:
+            if handle.value == kept[0]:
+                return
+            if event.client_id is not None and not self._allowed(event.client_id, what):
+                handle.value = kept[0]
+                return
+            kept[0] = handle.value
+            apply(handle.value)
+
     def _control(self, button: Any, what: str, action: Any) -> None:
         @button.on_click
         def _(event: Any) -> None:
@@ -214,13 +243,10 @@ class WebUI(Observer):
         return False
 
     def _collect(self) -> None:
-        self.operator.pushes = int(self.pushes.value)
         self.progress.value = 0.0
         self.operator.collect_priors()
 
     def _plan(self) -> None:
-        self.operator.model = str(self.model.value)
-        self.operator.planner = str(self.planner.value)
         self.operator.plan()
 
     # ---- observer ---------------------------------------------------------------------------
@@ -268,8 +294,9 @@ class WebUI(Observer):
             self.predicted.points = np.array(self._predicted)
 
     def on_message(self, text: str) -> None:
-        self.lines = [*self.lines, f"`{time.strftime('%H:%M:%S')}` {text}"][-LOG_LINES:]
-        self.log.content = "  \n".join(reversed(self.lines))
+        with self._log_lock:  # messages come from the worker, the poller and viser's callbacks
+            self.lines = [*self.lines, f"`{time.strftime('%H:%M:%S')}` {text}"][-LOG_LINES:]
+            self.log.content = "  \n".join(reversed(self.lines))
 
     # ---- live status ------------------------------------------------------------------------
     def _poll(self) -> None:
@@ -283,7 +310,6 @@ class WebUI(Observer):
         op, rig = self.operator, self.operator.rig
         pusher, camera = rig.pusher, rig.camera
         pose = pusher.tool_pose()
-        self.tool.position = tuple(float(v) for v in pose.position)
         estop = pusher.estopped
         trial = op.trial
         lines = [
@@ -300,11 +326,19 @@ class WebUI(Observer):
                 f"trial: {trial.steps} push{'' if trial.steps == 1 else 'es'}, "
                 f"{trial.distance * 1000:.0f} mm to go" + (" · reached" if trial.success else "")
             )
-        self.status.content = "  \n".join(lines)
-        busy = op.busy
-        for button in (self.collect, self.plan):
-            button.disabled = busy
-        self.step.disabled = self.run.disabled = op.state != "waiting for step / run"
+        waiting = op.state != "waiting for step / run"
+        self._show(self.status, "content", "  \n".join(lines))
+        self._show(self.tool, "position", tuple(round(float(v), 4) for v in pose.position))
+        for button, disabled in ((self.collect, op.busy), (self.plan, op.busy),
+                                 (self.step, waiting), (self.run, waiting)):  # fmt: skip
+            self._show(button, "disabled", disabled)
+
+    def _show(self, handle: Any, name: str, value: Any) -> None:
+        """Assign only what changed: every assignment is a message to every browser tab."""
+        key = (id(handle), name)
+        if self._shown.get(key) != value:
+            self._shown[key] = value
+            setattr(handle, name, value)
 
     @property
     def calibration(self) -> str:

@@ -4,7 +4,6 @@ resumed, faulted and resumed), a planning trial from them, and the recordings re
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -155,11 +154,61 @@ def test_an_unreachable_target_is_refused_before_anything_moves(tmp_path, capsys
     from hardware.errors import InvalidInputError
     from pushbot.sessions import target_from_spec
 
+    for target, message in (("0.9,0.0", "outside the workspace"), ("north", "X,Y")):
+        args = ["trial", "--config", str(SIM), "--priors", str(tmp_path / "p"), "--target", target]
+        assert main(args) == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and "\n" not in err
+    assert not (tmp_path / "p").exists()  # refused before any directory or motion
     limits = load_rig_config(SIM).safety
-    with pytest.raises(InvalidInputError, match="outside the workspace"):
-        target_from_spec("0.9,0.0", np.array([0.4, 0.0, 0.0]), 0.3, limits)
-    with pytest.raises(InvalidInputError, match="X,Y"):
-        target_from_spec("north", np.array([0.4, 0.0, 0.0]), 0.3, limits)
     target = target_from_spec(None, np.array([0.3, -0.12, 0.0]), 0.3, limits, seed=1)
     assert abs(np.linalg.norm(target - [0.3, -0.12]) - 0.3) < 1e-9
-    assert os.path.exists(SIM)
+    (x0, y0, _), (x1, y1, _) = limits.workspace_min, limits.workspace_max
+    assert x0 + 0.05 <= target[0] <= x1 - 0.05 and y0 + 0.05 <= target[1] <= y1 - 0.05
+    with pytest.raises(InvalidInputError, match="fits 5 cm inside"):
+        target_from_spec(None, np.array([0.4, 0.0, 0.0]), 0.9, limits)
+
+
+@pytest.mark.slow
+def test_a_trial_stopped_before_its_first_push_resumes_to_the_same_target(tmp_path):
+    from pushbot.affordance import AffordancePredictor
+    from pushbot.planning_trial import RigTable
+    from pushbot.rig import build_rig
+    from pushbot.sessions import trial_session
+
+    priors = tmp_path / "priors"
+    assert (
+        main(["collect-priors", "--config", str(SIM), "--out", str(priors), "--pushes", "4"]) == 0
+    )
+    rig = build_rig(SIM)
+    with rig:  # the map is made and the first push planned, then the run stops (a kill)
+        log, trial = trial_session(RigTable(rig), AffordancePredictor.from_checkpoint(), priors,
+                                   tmp_path / "trial", None, distance=0.08,
+                                   should_continue=lambda: False)  # fmt: skip
+    assert trial.steps == 0 and [r["kind"] for r in log.records] == ["target"]
+    result = tmp_path / "r.json"
+    assert main(["trial", "--config", str(SIM), "--priors", str(priors), "--out",
+                 str(tmp_path / "trial"), "--resume", "--json", str(result)]) == 0  # fmt: skip
+    report = json.loads(result.read_text())
+    assert report["success"] and np.allclose(report["target"], trial.target)
+
+
+def test_a_log_cut_short_keeps_every_whole_record_and_refuses_corruption(tmp_path):
+    from hardware.errors import InvalidInputError
+
+    log = SessionLog(tmp_path / "s", {"kind": "priors"})
+    log.append({"kind": "prior", "status": "started", "index": 0})
+    log.append({"kind": "prior", "status": "done", "index": 0})
+    path = tmp_path / "s" / "pushes.jsonl"
+    whole = path.read_bytes()
+    path.write_bytes(whole + b'{"kind": "prior", "sta')  # killed mid-write
+    assert len(SessionLog(tmp_path / "s", {"kind": "priors"}, resume=True).records) == 2
+    assert path.read_bytes() == whole
+    path.write_bytes(whole[:-1])  # killed before the newline: the record is whole
+    again = SessionLog(tmp_path / "s", {"kind": "priors"}, resume=True)
+    assert len(again.records) == 2 and path.read_bytes() == whole
+    again.append({"kind": "prior", "status": "started", "index": 1})
+    assert len(SessionLog(tmp_path / "s", {"kind": "priors"}, resume=True).records) == 3
+    path.write_bytes(b"garbage\n" + whole)
+    with pytest.raises(InvalidInputError, match="line 1 is corrupt"):
+        SessionLog(tmp_path / "s", {"kind": "priors"}, resume=True)

@@ -5,6 +5,7 @@ sees the same state."""
 
 from __future__ import annotations
 
+import json
 import shutil
 import socket
 import time
@@ -90,8 +91,10 @@ def test_the_operator_ui_drives_the_stand_in_from_the_browser(served, browser, t
 
     # a page without the token: it watches and may e-stop, but moves nothing
     viewer = open_page(browser, f"http://127.0.0.1:{port}/")
-    click(viewer, "Collect priors")
-    wait_for(lambda: "no operator token" in log_text(ui), 10, "the refusal")
+    for control in ("Collect priors", "Plan", "Look again", "Clear e-stop"):
+        click(viewer, control)
+        wait_for(lambda: "no operator token" in log_text(ui), 10, "the refusal")
+        ui.lines.clear()
     time.sleep(1.0)
     assert not operator.busy and np.allclose(rig.scene.object_pose(), start, atol=1e-6)
     click(viewer, "EMERGENCY STOP")
@@ -137,13 +140,34 @@ def test_the_operator_ui_drives_the_stand_in_from_the_browser(served, browser, t
     other = open_page(browser, f"http://127.0.0.1:{port}/")
     other.get_by_text("3 prior pushes recorded").first.wait_for(timeout=10000)
 
-    # run, then the e-stop from the view-only tab halts the pusher at once
+    # a farther target (taken between pushes), run, and an e-stop in the middle of a push
+    operator.set_target(np.array([moved[0] - 0.16, moved[1]]))
     click(page, "Run")
-    wait_for(lambda: operator.state == "pushing", 30, "pushing")
-    click(other, "EMERGENCY STOP")
+    trial_file = operator.root / "trial-1" / "pushes.jsonl"
+
+    def under_way() -> bool:  # a push started and not yet done: the arm is moving
+        last = json.loads(trial_file.read_text().splitlines()[-1])
+        return last["kind"] == "plan" and last["status"] == "started" and last["index"] >= 2
+
+    # The browser's e-stop latched the arm above; here the halt in the middle of a push is
+    # checked from the server side: headless Chromium rendering in software on this machine's
+    # 2 cores takes seconds to deliver a click while the simulation runs, so a browser click
+    # cannot be timed to land inside one push.
+    wait_for(under_way, 60, "a push under way")
+    operator.emergency_stop()
     wait_for(lambda: not operator.busy, 30, "the trial to stop")
     assert rig.pusher.estopped
     held = np.asarray(rig.pusher.tool_pose().position)
     time.sleep(1.0)
     assert np.allclose(np.asarray(rig.pusher.tool_pose().position), held, atol=1e-4)
     assert "EMERGENCY STOP" in log_text(ui)
+    # the record is consistent: the push under way ends in a fault record, never left open
+    trial_log = [json.loads(line) for line in trial_file.read_text().splitlines()]
+    pushes = [r for r in trial_log if r["kind"] == "plan"]
+    started = {r["index"] for r in pushes if r["status"] == "started"}
+    ended = {r["index"] for r in pushes if r["status"] in ("done", "fault")}
+    assert started == ended
+    assert any(r["status"] == "fault" and "emergency" in r["error"].lower() for r in pushes), (
+        pushes[-2:]
+    )
+    assert sum(r["kind"] == "target" for r in trial_log) == 2  # the new target, recorded
