@@ -94,3 +94,33 @@ def test_serve_prints_its_address_serves_the_page_and_stops_cleanly(tmp_path):
     rest = process.communicate(timeout=60)[0]
     assert process.returncode == 0
     assert f"recording: {tmp_path / 'serve' / 'recording.rrd'}" in rest
+
+
+@pytest.mark.slow
+def test_review_web_serves_reruns_viewer_for_a_recording(tmp_path):
+    from pushbot.recording import Recorder
+
+    recorder = Recorder(tmp_path / "r.rrd", "test")
+    recorder.on_message("hello")
+    recorder.close()
+    port = free_port()
+    process = subprocess.Popen(
+        [sys.executable, "-m", "pushbot.cli", "review", str(tmp_path / "r.rrd"), "--web",
+         "--port", str(port)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    try:
+        first = process.stdout.readline()
+        assert first.startswith(f"rerun web viewer: http://127.0.0.1:{port}?url=")
+        deadline, status = time.time() + 60, None
+        while time.time() < deadline and status is None:
+            try:
+                status = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5).status
+            except OSError:
+                time.sleep(0.3)
+        assert status == 200
+    finally:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            process.kill()
