@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import subprocess
 import sys
 import urllib.parse
@@ -230,7 +232,12 @@ def _review(args: argparse.Namespace) -> int:
         print(f"rerun web viewer: http://127.0.0.1:{args.port}?url={proxy} (Ctrl-C to stop)")
     else:
         print(f"opening the rerun viewer: {' '.join(viewer)}")
+    # its own process group: rerun's launcher starts the viewer as a child of its own, and
+    # Ctrl-C here must stop both
+    child = subprocess.Popen(viewer, start_new_session=True)
     try:
-        return subprocess.call(viewer)
+        return child.wait()
     except KeyboardInterrupt:
+        os.killpg(child.pid, signal.SIGTERM)
+        child.wait()
         return 0
