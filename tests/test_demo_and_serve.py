@@ -79,20 +79,24 @@ def test_serve_prints_its_address_serves_the_page_and_stops_cleanly(tmp_path):
          "--out", str(tmp_path / "serve")],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
-    first = process.stdout.readline()
-    assert first.strip() == f"pushbot UI: http://127.0.0.1:{port}/"
-    deadline = time.time() + 60
-    while time.time() < deadline:
-        try:
-            page = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5).read()
-            break
-        except OSError:
-            time.sleep(0.2)
-    assert b"<html" in page.lower() or b"<!doctype" in page.lower()
-    time.sleep(2)
-    process.send_signal(signal.SIGINT)
-    rest = process.communicate(timeout=60)[0]
-    assert process.returncode == 0
+    try:
+        first = process.stdout.readline()
+        assert first.strip() == f"pushbot UI: http://127.0.0.1:{port}/"
+        deadline = time.time() + 60
+        while time.time() < deadline:
+            try:
+                page = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5).read()
+                break
+            except OSError:
+                time.sleep(0.2)
+        assert b"<html" in page.lower() or b"<!doctype" in page.lower()
+        time.sleep(2)
+        process.send_signal(signal.SIGINT)
+        rest = process.communicate(timeout=60)[0]
+        assert process.returncode == 0
+    finally:
+        if process.poll() is None:
+            process.kill()
     assert f"recording: {tmp_path / 'serve' / 'recording.rrd'}" in rest
 
 
