@@ -31,7 +31,9 @@ def _parser() -> argparse.ArgumentParser:
     top = _Parser(
         prog="pushbot",
         description="Few-shot planar pushing of unknown objects: simulator, dataset, tools.",
-        epilog="example:\n  pushbot sim push --shape rect_10x8 --contact 0.1 --direction 20 --json",
+        epilog="examples:\n  pushbot demo                 the whole method, live in the browser\n"
+        "  pushbot demo --headless --json runs/demo.json\n"
+        "  pushbot sim push --shape rect_10x8 --contact 0.1 --direction 20 --json",
         formatter_class=_Formatter,
     )
     groups = top.add_subparsers(dest="group", required=True, metavar="COMMAND")
