@@ -73,6 +73,12 @@ def register(groups: Subparsers, formatter: type) -> None:
     demo.set_defaults(run=_demo)
 
 
+def stop_server(server: Any) -> None:
+    from pushbot.web_ui import stop_server as stop
+
+    stop(server)
+
+
 def _raise_fault(operator: Any) -> None:
     """A device fault that ended the operator's job ends the demo too (exit code 3)."""
     from hardware.errors import SessionFault
@@ -149,7 +155,7 @@ def _serve(args: argparse.Namespace) -> int:
             pass
         ui.close()
         operator.close()
-        server.stop()
+        stop_server(server)
         print(f"recording: {operator.recorder.path}")
     finally:
         rig.disconnect()
@@ -258,6 +264,6 @@ def _demo(args: argparse.Namespace) -> int:
         if ui is not None:
             ui.close()
         if server is not None:
-            server.stop()
+            stop_server(server)
         rig.disconnect()
     return 0

@@ -352,6 +352,15 @@ class WebUI(Observer):
         self._poller.join(2)
 
 
+def stop_server(server: Any) -> None:
+    """Stop a viser server without its "Server stopped" line (the recording's path is last)."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        server.stop()
+
+
 def make_server(host: str, port: int) -> Any:
     """A viser server on host:port, without viser's own banner (pushbot prints the address)."""
     import contextlib

@@ -97,7 +97,7 @@ def test_serve_prints_its_address_serves_the_page_and_stops_cleanly(tmp_path):
     finally:
         if process.poll() is None:
             process.kill()
-    assert f"recording: {tmp_path / 'serve' / 'recording.rrd'}" in rest
+    assert rest.strip().splitlines()[-1] == f"recording: {tmp_path / 'serve' / 'recording.rrd'}"
 
 
 @pytest.mark.slow
