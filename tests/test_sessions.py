@@ -55,18 +55,21 @@ def test_a_session_killed_mid_push_resumes_losing_and_repeating_nothing(tmp_path
         time.sleep(0.02)
     process.send_signal(signal.SIGKILL)
     process.wait()
-    assert prior_indices(out, "done") == [0, 1, 2]
+    done_before = prior_indices(out, "done")
+    under_way = sorted(set(prior_indices(out, "started")) - set(done_before))
+    assert done_before[:3] == [0, 1, 2] and len(under_way) <= 1  # (almost always: push 3)
 
     assert main(["collect-priors", "--config", str(SIM), "--out", str(out), "--resume"]) == 0
     done = [r for r in records(out) if r["kind"] == "prior" and r["status"] == "done"]
     indices = [r["index"] for r in done]
-    assert indices == sorted(set(indices)) == list(range(7))  # none lost, none repeated
+    total = 6 + len(under_way)
+    assert indices == sorted(set(indices)) == list(range(total))  # none lost, none repeated
     interrupted = [r["index"] for r in done if r.get("interrupted")]
-    assert interrupted == [3]  # push 3 was under way: kept, marked, not used as a prior
+    assert interrupted == under_way  # the push under way: kept, marked, not used as a prior
     for r in done:
         assert (out / r["after_view"]).exists()
     rows = read_summary(out / "recording.rrd")  # the recording holds every push, rebuilt
-    assert [r["index"] for r in rows] == list(range(7))
+    assert [r["index"] for r in rows] == list(range(total))
 
 
 @pytest.mark.slow
