@@ -266,6 +266,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except PushbotError as err:
         print(f"pushbot: error: {err}", file=sys.stderr)
         return EXIT_USAGE
+    except OSError as err:  # a path that cannot be written or read: one line, not a traceback
+        where = f": {err.filename}" if err.filename else ""
+        print(f"pushbot: error: {err.strerror or err}{where}", file=sys.stderr)
+        return EXIT_USAGE
     except KeyboardInterrupt:
         print("pushbot: interrupted; re-run the same command to continue", file=sys.stderr)
         return 130

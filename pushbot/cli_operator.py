@@ -172,6 +172,16 @@ def _demo(args: argparse.Namespace) -> int:
 
     check_target_spec(args.target)
     check_seed(args.seed)
+    if args.target:  # the demo's table is known: an unreachable target is refused now
+        from pushbot.demo import WORKSPACE
+
+        x, y = (float(v) for v in args.target.split(","))
+        (x0, y0, _), (x1, y1, _) = WORKSPACE
+        if not (x0 <= x <= x1 and y0 <= y <= y1):
+            raise InvalidInputError(f"target ({x}, {y}) m is outside the demo's workspace "
+                                    f"x {x0}..{x1}, y {y0}..{y1}: unreachable")  # fmt: skip
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        raise InvalidInputError(f"--out {args.out} is a file, not a directory")
     _check_port(args.port)
     out = args.out or Path("runs") / f"demo-{args.seed}"
     if (out / "priors").exists():
@@ -179,6 +189,9 @@ def _demo(args: argparse.Namespace) -> int:
     recording = args.record or out / "demo.rrd"
     if recording.suffix != ".rrd":
         raise InvalidInputError(f"--record must name a .rrd file, got {recording}")
+    for parent in {recording.parent, *([args.json_out.parent] if args.json_out else [])}:
+        if parent.exists() and not parent.is_dir():
+            raise InvalidInputError(f"{parent} is a file: it cannot hold the demo's output")
     obj = pick_object(args.seed, args.object)
     server = ui = token = None
     if not args.headless:

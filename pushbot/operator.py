@@ -155,6 +155,8 @@ class Operator:
             open_priors(priors)  # refuses a broken session before the arm moves
             predictor = self._predictor()
             self.trials += 1
+            while (self.root / f"trial-{self.trials}").exists():  # an earlier run's trials
+                self.trials += 1
             directory = self.root / f"trial-{self.trials}"
             self.recorder.start_trial(self._pushes_recorded)
             target = f"{self.target[0]},{self.target[1]}"

@@ -363,6 +363,8 @@ class RigTable:
         self.push_height, self.approach_height = push_height, approach_height
         self.speed, self.look_height = speed, look_height
         self.T_world_table: np.ndarray | None = None
+        #: The θ frame the tracker is in: the session whose reference it continues, if any.
+        self.frame: str | None = None
         self.last_frame: Any = None  # the Frame and Perception of the latest look
         self.last_perception: Any = None
         self.last_xy = np.array(rig.pusher.home_pose.position[:2]) + self.mount[:2, 3]

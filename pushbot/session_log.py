@@ -91,16 +91,22 @@ class SessionLog:
             if not line.strip():
                 continue
             try:
-                records.append(json.loads(line))
-            except json.JSONDecodeError:
+                record = json.loads(line)
+                if not isinstance(record, dict) or "kind" not in record:
+                    raise ValueError("not a record")
+                records.append(record)
+            except ValueError:  # JSON, Unicode, or not a record
                 raise InvalidInputError(f"{self.log_path}: line {number} is corrupt; the session "
                                         "cannot be resumed safely") from None  # fmt: skip
         if tail.strip():
             try:
-                records.append(json.loads(tail))
+                record = json.loads(tail)
+                if not isinstance(record, dict) or "kind" not in record:
+                    raise ValueError("not a record")
+                records.append(record)
                 with open(self.log_path, "ab") as f:  # whole: terminate it
                     f.write(b"\n")
-            except json.JSONDecodeError:
+            except ValueError:
                 with open(self.log_path, "r+b") as f:  # cut short by a kill: drop it
                     f.truncate(len(data) - len(tail))
         return records

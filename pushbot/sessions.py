@@ -126,6 +126,8 @@ def _observers(observer: Observer | Sequence[Observer] | None) -> Observer:
 
 def prepare_session(directory: Path, kind: str, resume: bool) -> None:
     """Refuse a wrong directory before anything moves (what `SessionLog` would refuse)."""
+    if Path(directory).exists() and not Path(directory).is_dir():
+        raise InvalidInputError(f"{directory} is a file, not a session directory")
     meta = Path(directory) / META_FILE
     exists = meta.exists()
     if resume and not exists:
@@ -156,15 +158,24 @@ def _last_pose(records: list[dict[str, Any]]) -> dict[str, Any] | None:
     return next((r for r in reversed(records) if "after_pose" in r or "before_pose" in r), None)
 
 
-def _restore(table: RigTable, reference: dict[str, np.ndarray], last: dict[str, Any]) -> None:
-    """A fresh process continuing a session: the tracker's reference and last θ, and in the
+def _frame(log: SessionLog) -> str:
+    """The θ frame a session's records are in: that of the priors it continues (a trial) or
+    its own (a prior session)."""
+    return str(Path(log.meta.get("priors") or log.directory).resolve())
+
+
+def _restore(
+    table: RigTable, reference: dict[str, np.ndarray], last: dict[str, Any], frame: str
+) -> None:
+    """Continue a session's tracking: its reference mask and θ and its last θ, and in the
     stand-in the object where the record last saw it (a real object simply stays there). A
-    process that is already tracking (the UI's) keeps its own, live state."""
-    if table.tracker.theta is not None:
+    table already tracking in that session's frame (the same process) keeps its live state."""
+    if getattr(table, "frame", None) == frame:
         return
     pose = last.get("after_pose", last.get("before_pose"))
     table.tracker.restore(reference["mask_topdown"], float(reference["theta"][0]), float(pose[2]))
     table.last_xy = np.asarray(pose[:2], dtype=float)
+    table.frame = frame
     sim = last.get("sim_pose_after", last.get("sim_pose_before"))
     if table.rig.scene is not None and sim is not None:
         table.rig.scene.place_object(np.asarray(sim))
@@ -178,15 +189,15 @@ def _first_look(
     those of its priors: `reference_from`)."""
     last = _last_pose(log.records)
     if last is not None:
-        _restore(table, log.load_view("views/reference.npz"), last)
+        _restore(table, log.load_view("views/reference.npz"), last, _frame(log))
     elif reference_from is not None:
         source, source_last = reference_from
         reference = source.load_view("views/reference.npz")
-        _restore(table, reference, source_last)
+        _restore(table, reference, source_last, _frame(log))
         log.save_view("reference", reference)
     try:
         first = look(table)
-    except (DeviceError, InvalidInputError) as exc:
+    except (DeviceError, InvalidInputError, SafetyError) as exc:
         try:
             table.rig.pusher.stop()
         except PushbotError:
@@ -194,9 +205,10 @@ def _first_look(
         raise SessionFault(f"{exc} at the session's first look; nothing was pushed, the records "
                            f"in {log.directory} are intact: fix the cause and re-run with "
                            "--resume") from None  # fmt: skip
-    if not (log.directory / "views" / "reference.npz").exists():  # kept for resumes, trials
+    if not (log.directory / "views" / "reference.npz").exists():  # a new session's own frame
         log.save_view("reference", {"mask_topdown": first.arrays["mask_topdown"],
                                     "theta": np.array([first.view.pose[2]])})  # fmt: skip
+        table.frame = _frame(log)
     obs.on_look(step, first)
     return first
 
@@ -288,8 +300,8 @@ def collect_priors_session(
         try:
             table.push(prior.contact, prior.normal, prior.angle, PUSH_LENGTH_M)
             current = look(table)
-        except (DeviceError, InvalidInputError, SafetyError, SimulationError) as exc:
-            # a device, the object lost from view, a refused push, a tipped object
+        except (PushbotError, OSError) as exc:
+            # a device, the object lost from view, a refused push, a tipped object, a full disk
             raise _fault(log, table, PRIOR, index, exc) from None
         record = _finish(log, table, PRIOR, index, current)
         current_path = record["after_view"]
@@ -383,6 +395,12 @@ def trial_session(
     log = SessionLog(directory, {"kind": "trial", "priors": str(priors_dir), "planner": planner,
                                  "seed": seed, "max_steps": config.max_steps,
                                  "threshold_m": config.threshold_m}, resume)  # fmt: skip
+    finished = [r for r in log.records if r["kind"] == "result"]
+    if finished:
+        r = finished[-1]
+        why = r.get("ended", "ended")
+        raise InvalidInputError(f"the trial in {directory} is over ({why}, {r['pushes']} "
+                                "pushes): start another with a new --out")  # fmt: skip
     if before is not None:
         before(log)
     steps, pending = log.pushes(PLAN)
@@ -415,17 +433,16 @@ def trial_session(
         obs.on_map(trial)
         return True
 
+    ended = ""
     while not trial.done:
-        retargeted()
+        if retargeted() and trial.done:  # the new target is where the object already is
+            break
         planned = trial.plan()
         obs.on_plan(index, trial, planned)
         if not should_continue():  # (the UI waits here for step / run)
             break
-        if retargeted():  # moved while waiting: push toward the new target
-            if trial.done:
-                break
-            planned = trial.plan()
-            obs.on_plan(index, trial, planned)
+        if retargeted():  # moved while waiting: show the push toward it, and wait again
+            continue
         before = trial.pose.copy()
         started = _start(log, table, PLAN, index, current, current_path, planned,
                          before_pose=before, predicted=planned.predicted,
@@ -439,7 +456,10 @@ def trial_session(
         except (SimulationError, SafetyError) as exc:  # tipped over / a push refused: it ends
             log.append({"kind": PLAN, "status": "fault", "index": index, "error": str(exc)})
             obs.on_message(f"trial ended: {exc}")
+            ended = str(exc)
             break
+        except (PushbotError, OSError) as exc:  # anything else: never a push left open
+            raise _fault(log, table, PLAN, index, exc) from None
         measured = np.r_[trial.pose[:2] - before[:2], trial.pose[2] - before[2]]
         record = _finish(log, table, PLAN, index, current, after_pose=trial.pose,
                          measured=measured, distance_m=trial.distance)  # fmt: skip
@@ -447,8 +467,9 @@ def trial_session(
         obs.on_look(index + 1, current)
         obs.on_push({**started, **record}, trial)
         index += 1
-    if trial.done:
+    if trial.done or ended:
         log.append({"kind": "result", "status": "done", "index": index, "success": trial.success,
+                    "ended": ended or ("reached" if trial.success else "push limit"),
                     "pushes": trial.steps, "final_distance_m": trial.distance})  # fmt: skip
     return log, trial
 

@@ -194,6 +194,9 @@ def test_a_trial_stopped_before_its_first_push_resumes_to_the_same_target(tmp_pa
                  str(tmp_path / "trial"), "--resume", "--json", str(result)]) == 0  # fmt: skip
     report = json.loads(result.read_text())
     assert report["success"] and np.allclose(report["target"], trial.target)
+    again = ["trial", "--config", str(SIM), "--priors", str(priors), "--out",
+             str(tmp_path / "trial"), "--resume"]  # fmt: skip
+    assert main(again) == 2  # a finished trial is not pushed any further
 
 
 def test_a_log_cut_short_keeps_every_whole_record_and_refuses_corruption(tmp_path):
@@ -215,3 +218,7 @@ def test_a_log_cut_short_keeps_every_whole_record_and_refuses_corruption(tmp_pat
     path.write_bytes(b"garbage\n" + whole)
     with pytest.raises(InvalidInputError, match="line 1 is corrupt"):
         SessionLog(tmp_path / "s", {"kind": "priors"}, resume=True)
+    for bad in (b"[1, 2]\n", b"\xff\xfe\n"):  # JSON that is no record; not even UTF-8
+        path.write_bytes(bad + whole)
+        with pytest.raises(InvalidInputError, match="line 1 is corrupt"):
+            SessionLog(tmp_path / "s", {"kind": "priors"}, resume=True)
