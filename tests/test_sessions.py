@@ -222,3 +222,31 @@ def test_a_log_cut_short_keeps_every_whole_record_and_refuses_corruption(tmp_pat
         path.write_bytes(bad + whole)
         with pytest.raises(InvalidInputError, match="line 1 is corrupt"):
             SessionLog(tmp_path / "s", {"kind": "priors"}, resume=True)
+
+
+@pytest.mark.slow
+def test_a_new_process_that_looked_first_still_continues_the_sessions_frame(tmp_path):
+    """A restarted `serve` looks at the table before anything else; resuming the session must
+    still restore its tracking frame and, in the stand-in, where the object was."""
+    from pushbot.planning_trial import RigTable
+    from pushbot.rig import build_rig
+    from pushbot.sessions import collect_priors_session, look
+
+    out = tmp_path / "priors"
+    calls = iter([True, True, False])
+    with build_rig(SIM) as rig:  # the first run stops after two of its three pushes
+        collect_priors_session(RigTable(rig), out, 3, should_continue=lambda: next(calls))
+    first_run = [r for r in records(out) if r["status"] == "done"]
+    with build_rig(SIM) as rig:  # a fresh process: the object back at its configured start
+        table = RigTable(rig)
+        look(table)  # the UI's look at start-up
+        collect_priors_session(table, out, 3, resume=True)
+        placed = rig.scene.object_pose()
+    done = [r for r in records(out) if r["kind"] == "prior" and r["status"] == "done"]
+    assert [r["index"] for r in done] == [0, 1, 2]
+    third = next(r for r in records(out) if r["status"] == "started" and r["index"] == 2)
+    last = np.asarray(first_run[-1]["after_pose"])
+    # push 2 starts where push 1 left the object, in the same θ frame (no flip, no jump)
+    assert np.linalg.norm(np.asarray(third["before_pose"][:2]) - last[:2]) < 0.004
+    assert abs(third["before_pose"][2] - last[2]) < np.radians(3)
+    assert np.linalg.norm(placed[:2] - last[:2]) < 0.06  # and the stand-in's object moved on
