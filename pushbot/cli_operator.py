@@ -73,12 +73,6 @@ def register(groups: Subparsers, formatter: type) -> None:
     demo.set_defaults(run=_demo)
 
 
-def stop_server(server: Any) -> None:
-    from pushbot.web_ui import stop_server as stop
-
-    stop(server)
-
-
 def _raise_fault(operator: Any) -> None:
     """A device fault that ended the operator's job ends the demo too (exit code 3)."""
     from hardware.errors import SessionFault
@@ -126,6 +120,7 @@ def _start_ui(host: str, port: int, token: str | None, operator_factory: Any) ->
 def _serve(args: argparse.Namespace) -> int:
     from pushbot.operator import SHIPPED, Operator
     from pushbot.rig import build_rig
+    from pushbot.web_ui import stop_server
 
     token = _check_host(args.host, args.token)
     _check_port(args.port)
@@ -164,25 +159,21 @@ def _serve(args: argparse.Namespace) -> int:
 
 def _demo(args: argparse.Namespace) -> int:
     from pushbot.cli_sessions import check_seed
-    from pushbot.demo import calibrate, check_target_spec, pick_object, target_after_priors
+    from pushbot.demo import WORKSPACE, calibrate, pick_object, target_after_priors
     from pushbot.operator import Operator
     from pushbot.recording import read_summary, summary_table
     from pushbot.rig import build_rig
     from pushbot.sessions import MessagePrinter, ProgressObserver
+    from pushbot.web_ui import stop_server
 
-    check_target_spec(args.target)
     check_seed(args.seed)
+    _check_port(args.port)
     if args.target:  # the demo's table is known: an unreachable target is refused now
-        from pushbot.demo import WORKSPACE
+        from pushbot.sessions import parse_target
 
-        x, y = (float(v) for v in args.target.split(","))
-        (x0, y0, _), (x1, y1, _) = WORKSPACE
-        if not (x0 <= x <= x1 and y0 <= y <= y1):
-            raise InvalidInputError(f"target ({x}, {y}) m is outside the demo's workspace "
-                                    f"x {x0}..{x1}, y {y0}..{y1}: unreachable")  # fmt: skip
+        parse_target(args.target, *WORKSPACE)
     if args.out is not None and args.out.exists() and not args.out.is_dir():
         raise InvalidInputError(f"--out {args.out} is a file, not a directory")
-    _check_port(args.port)
     out = args.out or Path("runs") / f"demo-{args.seed}"
     if (out / "priors").exists():
         raise InvalidInputError(f"{out} holds an earlier demo run: remove it or give --out")

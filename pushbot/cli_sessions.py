@@ -9,10 +9,9 @@ import signal
 import subprocess
 import sys
 import urllib.parse
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from hardware.errors import InvalidInputError
 
@@ -116,7 +115,7 @@ def _collect(args: argparse.Namespace) -> int:
     prepare_session(args.out, "priors", args.resume)  # refuse before the rig moves
     rig, table = _connected_table(args.config)
     recorder = Recorder(args.out / "recording.rrd", f"priors-{args.out.name}",
-                        rig.config.safety.table_z)  # fmt: skip
+                        rig.config.safety)  # fmt: skip
     progress = ProgressObserver(args.pushes, "prior pushes")
 
     def resumed(log: Any) -> None:
@@ -141,7 +140,7 @@ def _collect(args: argparse.Namespace) -> int:
 
 def _trial(args: argparse.Namespace) -> int:
     from pushbot.affordance import AffordancePredictor
-    from pushbot.planner import DEFAULT_CONFIG, PlannerConfig
+    from pushbot.planner import DEFAULT_CONFIG
     from pushbot.recording import Recorder, replay
     from pushbot.sessions import (
         PLAN,
@@ -165,18 +164,16 @@ def _trial(args: argparse.Namespace) -> int:
         raise InvalidInputError("--distance must be within 0.02..1 m")
     if args.target is not None:  # the format and the workspace, before anything connects
         from hardware.config import load_rig_config
-        from pushbot.sessions import target_from_spec
+        from pushbot.sessions import parse_target
 
         limits = load_rig_config(args.config).safety
-        target_from_spec(args.target, np.zeros(3), args.distance, limits)
+        parse_target(args.target, limits.workspace_min, limits.workspace_max)
     priors = open_priors(args.priors)
     prepare_session(out, "trial", args.resume)
     predictor = AffordancePredictor.from_checkpoint(args.checkpoint)
-    config: PlannerConfig = PlannerConfig(
-        **{**DEFAULT_CONFIG.__dict__, "max_steps": args.max_steps, "threshold_m": args.threshold}
-    )
+    config = replace(DEFAULT_CONFIG, max_steps=args.max_steps, threshold_m=args.threshold)
     rig, table = _connected_table(args.config)
-    recorder = Recorder(out / "recording.rrd", f"trial-{out.name}", rig.config.safety.table_z)
+    recorder = Recorder(out / "recording.rrd", f"trial-{out.name}", rig.config.safety)
     progress = ProgressObserver(args.max_steps, "trial pushes")
 
     def resumed(log: Any) -> None:

@@ -7,7 +7,6 @@ pushes; then the planner pushes the object to a target 30 cm away, all recorded 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -112,14 +111,3 @@ def target_after_priors(operator: Any, spec: str | None, seed: int) -> np.ndarra
         raise InvalidInputError("the prior pushes did not complete")
     pose = np.asarray(done[-1]["after_pose"], dtype=float)
     return target_from_spec(spec, pose, 0.3, operator.rig.config.safety, seed)
-
-
-def check_target_spec(spec: str | None) -> None:
-    if spec is None:
-        return
-    try:
-        x, y = (float(v) for v in spec.split(","))
-    except ValueError:
-        raise InvalidInputError(f"--target must be X,Y in metres, got {spec!r}") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise InvalidInputError("--target must be finite")

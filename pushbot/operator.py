@@ -57,7 +57,7 @@ class Operator:
         self.recorder = Recorder(
             recording or _fresh(self.root / "recording.rrd"),
             f"pushbot-{self.root.name}",
-            rig.config.safety.table_z,
+            rig.config.safety,
         )
         self.observer = Observers([self.recorder, _TrialWatch(self), *(observers or [])])
         self.checkpoints = checkpoints or {SHIPPED: None}

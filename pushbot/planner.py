@@ -194,10 +194,13 @@ def choose(
     rng: np.random.Generator,
     kind: PlannerKind = "proposed",
     config: PlannerConfig = DEFAULT_CONFIG,
+    phi: np.ndarray | None = None,
 ) -> int:
     """The action to execute: one of the `top_k` lowest-cost, sampled by a softmax over their
-    (negated, normalised) uncertainties, so the more certain are likelier."""
-    phi = costs(amap, pose, target, kind, config)
+    (negated, normalised) uncertainties, so the more certain are likelier. `phi`: the costs,
+    where the caller already has them."""
+    if phi is None:
+        phi = costs(amap, pose, target, kind, config)
     top = np.argsort(phi)[: config.top_k]
     sigma = np.linalg.norm(amap.std[top, :2], axis=1)
     logits = -sigma / max(float(sigma.mean()), 1e-12)

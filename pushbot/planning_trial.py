@@ -247,6 +247,7 @@ class Trial:
         self.target = np.asarray(target(self.pose) if callable(target) else target, dtype=float)
         self.steps, self.moved, self.tipped = 0, 0.0, False
         self.path: list[list[float]] = []
+        self.last_costs = np.zeros(len(self.amap.angles))
 
     @property
     def distance(self) -> float:
@@ -265,14 +266,17 @@ class Trial:
         return costs(self.amap, self.pose, self.target, self.cost_kind, self.config)
 
     def plan(self) -> PlannedPush:
-        index = choose(self.amap, self.pose, self.target, self.rng, self.cost_kind, self.config)
+        """The next push; its costs over the whole map stay in `last_costs` (for the UI)."""
+        self.last_costs = self.costs()
+        index = choose(self.amap, self.pose, self.target, self.rng, self.cost_kind, self.config,
+                       self.last_costs)  # fmt: skip
         contact, normal, angle = self.amap.world(index, self.pose)
         actions = make_actions(contact[None], normal[None], np.array([angle]), PUSH_LENGTH_M)
         R = rotation(float(self.pose[2]))
         mean, std = self.amap.mean[index], self.amap.std[index]
         return PlannedPush(index, contact, normal, angle, actions.starts[0], actions.ends[0],
                            np.r_[R @ mean[:2], mean[2]], np.r_[np.abs(R) @ std[:2], std[2]],
-                           float(self.costs()[index]))  # fmt: skip
+                           float(self.last_costs[index]))  # fmt: skip
 
     def execute(self, planned: PlannedPush) -> np.ndarray:
         """Push, look, and return the new pose. A push that tips the object fails the trial."""

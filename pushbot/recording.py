@@ -66,7 +66,8 @@ def blueprint() -> Any:
 class Recorder(Observer):
     """Writes a session's looks, maps, plans and pushes to an .rrd file as they happen."""
 
-    def __init__(self, path: Path, name: str, table_z: float = 0.0) -> None:
+    def __init__(self, path: Path, name: str, limits: Any = None) -> None:
+        """`limits`: the rig's safety limits (the table's height and workspace), if known."""
         import rerun as rr
 
         self.rr = rr
@@ -74,7 +75,12 @@ class Recorder(Observer):
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.rec = rr.RecordingStream("pushbot", recording_id=name)
         self.rec.save(self.path, default_blueprint=blueprint())
-        self.table_z = table_z
+        self.table_z = table_z = float(limits.table_z) if limits is not None else 0.0
+        if limits is not None:  # the workspace, with 5 cm of table around it
+            (x0, y0, _), (x1, y1, _) = limits.workspace_min, limits.workspace_max
+            centre, size = [(x0 + x1) / 2, (y0 + y1) / 2], [x1 - x0 + 0.1, y1 - y0 + 0.1]
+        else:
+            centre, size = [0.4, 0.0], [0.6, 0.7]
         self.offset = 0  # trial pushes follow the prior pushes on the timeline
         self.tool_path: list[np.ndarray] = []
         # masks: the background clear, the object a translucent orange over the camera image
@@ -88,8 +94,8 @@ class Recorder(Observer):
         self.rec.log(
             "world/table",
             rr.Boxes3D(
-                centers=[[0.4, 0.0, table_z - 0.01]],
-                sizes=[[0.6, 0.7, 0.02]],
+                centers=[[*centre, table_z - 0.01]],
+                sizes=[[*size, 0.02]],
                 colors=[[205, 190, 160]],
             ),
             static=True,
@@ -144,7 +150,7 @@ class Recorder(Observer):
         rr = self.rr
         self._time(step)
         geometry = map_geometry(trial.amap, trial.pose, self.table_z)
-        phi = trial.costs()
+        phi = trial.last_costs
         self.rec.log(
             "world/heatmap", rr.Points3D(geometry.contacts, colors=colours(phi), radii=0.003)
         )
@@ -233,10 +239,12 @@ def replay(log: SessionLog, recorder: Recorder, kind: str) -> None:
     """Write a session's completed pushes from disk into `recorder` (a resumed session's
     recording starts again from what the directory holds)."""
     done, _ = log.pushes(kind)
+    shown = None
     for record in done:
         for key, step in (("before_view", record["index"]), ("after_view", record["index"] + 1)):
-            if key in record:
-                arrays = log.load_view(record[key])
+            if record.get(key) not in (None, shown):  # a push's before is its predecessor's after
+                shown = record[key]
+                arrays = log.load_view(shown)
                 view = View(arrays["mask_topdown"], tuple(arrays["centre"]), arrays["pose"])
                 recorder.on_look(step, Look(view, arrays))
         recorder.on_push(record, None)

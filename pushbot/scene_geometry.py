@@ -41,9 +41,9 @@ class MapGeometry:
 def map_geometry(amap: AffordanceMap, pose: np.ndarray, z: float) -> MapGeometry:
     R = rotation(float(pose[2]))
     contacts = pose[:2] + amap.contacts @ R.T
-    directions = np.stack(
-        [rotation(float(a)) @ n for a, n in zip(amap.angles, amap.normals, strict=False)]
-    )
+    c, s_ = np.cos(amap.angles), np.sin(amap.angles)  # each normal turned by its angle
+    n = amap.normals
+    directions = np.c_[c * n[:, 0] - s_ * n[:, 1], s_ * n[:, 0] + c * n[:, 1]]
     directions = directions @ R.T
     ends = contacts + 0.03 * directions
     starts = contacts - 0.01 * directions

@@ -74,14 +74,34 @@ class Observer:
 
 
 class Observers(Observer):
+    """Several observers as one: each is told of everything, in order."""
+
     def __init__(self, observers: Sequence[Observer]) -> None:
         self.observers = list(observers)
 
-    def __getattribute__(self, name: str) -> Any:
-        if name.startswith("on_"):
-            return lambda *a: [getattr(o, name)(*a) for o in object.__getattribute__(
-                self, "observers")]  # fmt: skip
-        return object.__getattribute__(self, name)
+    def on_look(self, step: int, look: Look) -> None:
+        for o in self.observers:
+            o.on_look(step, look)
+
+    def on_prior(self, record: dict[str, Any]) -> None:
+        for o in self.observers:
+            o.on_prior(record)
+
+    def on_map(self, trial: Trial) -> None:
+        for o in self.observers:
+            o.on_map(trial)
+
+    def on_plan(self, step: int, trial: Trial, planned: PlannedPush) -> None:
+        for o in self.observers:
+            o.on_plan(step, trial, planned)
+
+    def on_push(self, record: dict[str, Any], trial: Trial | None) -> None:
+        for o in self.observers:
+            o.on_push(record, trial)
+
+    def on_message(self, text: str) -> None:
+        for o in self.observers:
+            o.on_message(text)
 
 
 class ProgressObserver(Observer):
@@ -333,39 +353,42 @@ def open_trial(directory: Path) -> SessionLog:
     return SessionLog(directory, {"kind": "trial"}, resume=True)
 
 
-def target_from_spec(
-    spec: str | None, pose: np.ndarray, distance: float, limits: Any, seed: int = 0
-) -> np.ndarray:
-    """`X,Y` in the table frame, or (None) a point `distance` from the object inside the
-    workspace, 5 cm in from its edges, in a seeded random direction that fits."""
-    if spec:
-        try:
-            x, y = (float(v) for v in spec.split(","))
-        except ValueError:
-            raise InvalidInputError(f"--target must be X,Y in metres, got {spec!r}") from None
-        target = np.array([x, y])
-    else:
-        # of the directions whose target lies inside the workspace, one of those (seeded) that
-        # keep the target nearly as far from the edges as the best: room to push around it
-        lo, hi = np.array(limits.workspace_min[:2]), np.array(limits.workspace_max[:2])
-        angles = np.radians(np.arange(0, 360, 5))
-        targets = pose[:2] + distance * np.c_[np.cos(angles), np.sin(angles)]
-        clearance = np.minimum(targets - lo, hi - targets).min(axis=1)
-        if clearance.max() < 0.05:
-            raise InvalidInputError(
-                f"no target {distance} m from the object at "
-                f"({pose[0]:.3f}, {pose[1]:.3f}) fits 5 cm inside the "
-                "workspace: move the object or give --target"
-            )
-        good = np.flatnonzero(clearance >= clearance.max() - 0.02)
-        target = targets[int(np.random.default_rng(seed).choice(good))]
+def parse_target(spec: str, workspace_min: Any, workspace_max: Any) -> np.ndarray:
+    """A `--target X,Y` (table frame, m), refused unless finite and inside the workspace."""
+    try:
+        target = np.array([float(v) for v in spec.split(",")])
+    except ValueError:
+        target = np.zeros(0)
+    if target.shape != (2,):
+        raise InvalidInputError(f"--target must be X,Y in metres, got {spec!r}")
     if not np.all(np.isfinite(target)):
         raise InvalidInputError("--target must be finite")
-    (x0, y0, _), (x1, y1, _) = limits.workspace_min, limits.workspace_max
+    (x0, y0), (x1, y1) = workspace_min[:2], workspace_max[:2]
     if not (x0 <= target[0] <= x1 and y0 <= target[1] <= y1):
         raise InvalidInputError(f"target ({target[0]:.3f}, {target[1]:.3f}) m is outside the "
                                 f"workspace x {x0}..{x1}, y {y0}..{y1}: unreachable")  # fmt: skip
     return target
+
+
+def target_from_spec(
+    spec: str | None, pose: np.ndarray, distance: float, limits: Any, seed: int = 0
+) -> np.ndarray:
+    """`X,Y` in the table frame, or (None) a point `distance` from the object inside the
+    workspace, 5 cm in from its edges, in a seeded direction that leaves room around it."""
+    if spec:
+        return parse_target(spec, limits.workspace_min, limits.workspace_max)
+    # of the directions whose target lies inside the workspace, one of those (seeded) that
+    # keep the target nearly as far from the edges as the best: room to push around it
+    lo, hi = np.array(limits.workspace_min[:2]), np.array(limits.workspace_max[:2])
+    angles = np.radians(np.arange(0, 360, 5))
+    targets = pose[:2] + distance * np.c_[np.cos(angles), np.sin(angles)]
+    clearance = np.minimum(targets - lo, hi - targets).min(axis=1)
+    if clearance.max() < 0.05:
+        raise InvalidInputError(f"no target {distance} m from the object at ({pose[0]:.3f}, "
+                                f"{pose[1]:.3f}) fits 5 cm inside the workspace: move the "
+                                "object or give --target")  # fmt: skip
+    good = np.flatnonzero(clearance >= clearance.max() - 0.02)
+    return targets[int(np.random.default_rng(seed).choice(good))]
 
 
 def trial_session(

@@ -274,7 +274,7 @@ class WebUI(Observer):
 
     def _draw_plan(self, trial: Trial, planned: PlannedPush) -> None:
         g = map_geometry(trial.amap, trial.pose, self.table_z)
-        values = g.std if self.show_uncertainty else trial.costs()
+        values = g.std if self.show_uncertainty else trial.last_costs
         self.heatmap.points = g.contacts.astype(np.float32)
         self.heatmap.colors = colours(values, reverse=True)  # bright = best / most certain
         eff = trial.amap.efficient
