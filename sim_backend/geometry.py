@@ -12,8 +12,8 @@ import numpy as np
 import shapely
 from shapely.geometry import LinearRing, Polygon
 
-from hardware.errors import InvalidPolygonError
 from hardware.topdown import pixel_to_world, world_to_pixel  # noqa: F401 - re-exported
+from sim_backend.errors import InvalidPolygonError
 
 ArrayLike2D = np.ndarray | Sequence[Sequence[float]]
 
@@ -202,61 +202,20 @@ def validate_polygon(name: str, vertices: object, source: str = "") -> np.ndarra
 # --------------------------------------------------------------------------- convex split
 
 
-def _ear_clip(v: np.ndarray) -> list[tuple[int, int, int]]:
-    """Triangulate a simple CCW polygon by ear clipping (fallback triangulator)."""
-    idx = list(range(len(v)))
-    tris: list[tuple[int, int, int]] = []
-
-    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
-
-    guard = 0
-    while len(idx) > 3 and guard < 10 * len(v) ** 2:
-        guard += 1
-        n = len(idx)
-        for k in range(n):
-            i0, i1, i2 = idx[k - 1], idx[k], idx[(k + 1) % n]
-            a, b, c = v[i0], v[i1], v[i2]
-            if cross(a, b, c) <= 0.0:
-                continue  # reflex or flat corner: not an ear
-            inside = False
-            for j in idx:
-                if j in (i0, i1, i2):
-                    continue
-                p = v[j]
-                if cross(a, b, p) >= 0 and cross(b, c, p) >= 0 and cross(c, a, p) >= 0:
-                    inside = True
-                    break
-            if not inside:
-                tris.append((i0, i1, i2))
-                del idx[k]
-                break
-        else:
-            break  # no ear found (degenerate input)
-    if len(idx) == 3:
-        tris.append((idx[0], idx[1], idx[2]))
-    return tris
-
-
 def _triangulate(v: np.ndarray) -> list[tuple[int, int, int]]:
-    """Constrained Delaunay triangles of ``v`` as CCW vertex-index triples."""
-    area = polygon_area(v)
+    """Constrained Delaunay triangles of the simple CCW polygon ``v`` as CCW index triples."""
     lookup = {(float(x), float(y)): i for i, (x, y) in enumerate(v)}
     tris: list[tuple[int, int, int]] = []
-    try:
-        result = shapely.constrained_delaunay_triangles(Polygon(v))
-        for tri in shapely.get_parts(result):
-            coords = np.asarray(tri.exterior.coords)[:3]
-            ids = [lookup[(float(x), float(y))] for x, y in coords]
-            if polygon_area(v[ids]) < 0.0:
-                ids.reverse()
-            if polygon_area(v[ids]) > 0.0:
-                tris.append((ids[0], ids[1], ids[2]))
-    except (AttributeError, KeyError, shapely.errors.GEOSException):
-        tris = []
-    total = sum(polygon_area(v[list(t)]) for t in tris)
-    if not tris or abs(total - area) > 1e-12 * max(abs(area), 1e-300) + 1e-18:
-        tris = _ear_clip(v)
+    for tri in shapely.get_parts(shapely.constrained_delaunay_triangles(Polygon(v))):
+        coords = np.asarray(tri.exterior.coords)[:3]
+        ids = [lookup[(float(x), float(y))] for x, y in coords]
+        if polygon_area(v[ids]) < 0.0:
+            ids.reverse()
+        if polygon_area(v[ids]) > 0.0:  # drop flat triangles over collinear vertices
+            tris.append((ids[0], ids[1], ids[2]))
+    area = polygon_area(v)
+    if abs(sum(polygon_area(v[list(t)]) for t in tris) - area) > 1e-9 * area:
+        raise InvalidPolygonError("convex_split: the triangulation does not tile the polygon")
     return tris
 
 
@@ -297,7 +256,7 @@ def _hertel_mehlhorn(
 def convex_split(vertices: ArrayLike2D, attempts: int = 24) -> list[np.ndarray]:
     """Exact convex decomposition of a simple CCW polygon (concave allowed).
 
-    Constrained Delaunay triangulation (ear clipping as a fallback), then Hertel-Mehlhorn merging:
+    Constrained Delaunay triangulation (shapely), then Hertel-Mehlhorn merging:
     diagonals are removed while the merged piece stays convex. Several deterministic diagonal
     orders are tried (longest first, shortest first, then ``attempts`` seeded shuffles) and the
     split with the fewest pieces is kept. Pieces are CCW sub-polygons made of the input vertices,
@@ -390,18 +349,6 @@ def rasterize_polygon(
     np.add.at(diff, (row_idx, cs), 1)
     np.add.at(diff, (row_idx, ce), -1)
     mask[first : last + 1] = np.cumsum(diff[:, :size], axis=1) > 0
-    return mask
-    starts = xs[:, 0 : 2 * max_pairs : 2]
-    ends = xs[:, 1 : 2 * max_pairs : 2]
-    valid = np.isfinite(starts) & np.isfinite(ends)
-    # Columns c with start <= c < end are inside.
-    cs = np.clip(np.ceil(np.where(valid, starts, size)), 0, size).astype(np.int64)
-    ce = np.clip(np.ceil(np.where(valid, ends, size)), 0, size).astype(np.int64)
-    diff = np.zeros((size, size + 1), dtype=np.int32)
-    row_idx = np.broadcast_to(np.arange(size)[:, None], cs.shape)
-    np.add.at(diff, (row_idx, cs), 1)
-    np.add.at(diff, (row_idx, ce), -1)
-    mask[:] = np.cumsum(diff[:, :size], axis=1) > 0
     return mask
 
 

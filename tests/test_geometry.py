@@ -11,7 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon
 
-from hardware.errors import InvalidInputError, InvalidPolygonError
+from hardware.errors import InvalidInputError
+from sim_backend.errors import InvalidPolygonError
 from sim_backend.geometry import (
     convex_split,
     is_convex,
@@ -343,13 +344,26 @@ def test_rasterize_outside_view_is_empty() -> None:
     assert not rasterize_polygon(rect(0.05, 0.05, cx=1.0), 0.001).any()
 
 
-def test_convex_split_falls_back_to_ear_clipping(monkeypatch: pytest.MonkeyPatch) -> None:
-    def unavailable(*_args: object, **_kwargs: object) -> None:
-        raise AttributeError("constrained_delaunay_triangles needs shapely >= 2.1")
-
-    monkeypatch.setattr(shapely, "constrained_delaunay_triangles", unavailable)
+def test_convex_split_with_collinear_vertices_is_exact() -> None:
+    # Extra vertices on the L's edges (one beside the reflex corner): still 2 exact pieces.
+    v = np.array(
+        [
+            [0.0, 0.0],
+            [0.06, 0.0],
+            [0.12, 0.0],
+            [0.12, 0.04],
+            [0.08, 0.04],
+            [0.04, 0.04],
+            [0.04, 0.065],
+            [0.04, 0.09],
+            [0.0, 0.09],
+            [0.0, 0.045],
+        ]
+    )
+    pieces = convex_split(v)
+    assert len(pieces) == 2
+    assert_exact_convex_split(v, pieces)
     t = np.pi / 2 + np.arange(10) * np.pi / 5
     r = np.where(np.arange(10) % 2 == 0, 0.06, 0.025)
     star = np.stack([r * np.cos(t), r * np.sin(t)], axis=1)
-    for v in (L_SHAPE, star):
-        assert_exact_convex_split(v, convex_split(v))
+    assert_exact_convex_split(star, convex_split(star))
