@@ -5,7 +5,6 @@ from __future__ import annotations
 import datetime as dt
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -14,6 +13,7 @@ import numpy as np
 import yaml
 
 from hardware.errors import ConfigError, InvalidInputError
+from hardware.files import atomic_write_text
 from hardware.types import Intrinsics
 
 FORMAT_VERSION = 1
@@ -67,21 +67,14 @@ def check_output_file(path: Path) -> None:
 
 
 def write_yaml(path: Path, document: dict[str, Any]) -> None:
-    """Write atomically: a temporary file in the same directory, then a rename."""
+    """Write atomically and durably: a temporary file in the same directory, then a rename."""
     path = Path(path)
     check_output_file(path)
+    text = yaml.safe_dump(document, sort_keys=False)
     try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        atomic_write_text(path, text, durable=True)
     except OSError as exc:
         raise InvalidInputError(f"{path}: cannot be written ({exc.strerror})") from None
-    try:
-        with os.fdopen(fd, "w") as handle:
-            yaml.safe_dump(document, handle, sort_keys=False)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def save_intrinsics(path: Path, calibration: IntrinsicsCalibration) -> None:

@@ -1,1 +1,4 @@
-"""Hardware abstraction layer: device interfaces, shared frame/pose types, drivers and safety."""
+"""The bottom layer: device interfaces and the shared frame/pose types, the error root, the rig
+config and the device registry, the safety layer, the RealSense and xArm drivers, and the
+atomic-write helper. Imports nothing else of the project's.
+"""

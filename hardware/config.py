@@ -1,7 +1,8 @@
-"""The rig configuration (`configs/*.yaml`): camera, pusher, safety limits and the sim scene.
+"""The rig configuration (`configs/*.yaml`): camera, pusher, safety limits, a shared world.
 
-Drivers are chosen by each section's `type:`; every section is validated into a dataclass when
-the file is loaded, and a mistake names the file, the key and the reason.
+Drivers are chosen by each section's `type:` from the device registry (`hardware.registry`);
+every section is validated into a dataclass when the file is loaded, and a mistake names the
+file, the key and the reason. The real devices register here, the simulated ones elsewhere.
 """
 
 from __future__ import annotations
@@ -9,12 +10,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
+from hardware import registry
 from hardware.config_schema import build, read_yaml, require
 from hardware.errors import ConfigError
+from hardware.registry import DeviceConfig, DeviceType
 from hardware.safety import SafetyLimits
 from hardware.types import ToolPose, rpy_matrix, transform
 
@@ -50,37 +53,10 @@ class HomeConfig:
 
 
 @dataclass(frozen=True)
-class CameraFaults:
-    """Injected camera faults (simulation): a hang after N frames, every Nth frame dropped."""
-
-    timeout_after_frames: int | None = None
-    drop_every: int | None = None
-
-    def __post_init__(self) -> None:
-        if self.timeout_after_frames is not None:
-            require(self.timeout_after_frames >= 0, "timeout_after_frames", "must be >= 0")
-        if self.drop_every is not None:
-            require(self.drop_every >= 2, "drop_every", "must be >= 2 (1 would drop every frame)")
-
-
-@dataclass(frozen=True)
-class PusherFaults:
-    """Injected arm faults (simulation): an error or an e-stop half-way along push number N."""
-
-    error_at_push: int | None = None
-    error_code: int = 31
-    estop_at_push: int | None = None
-
-    def __post_init__(self) -> None:
-        for key in ("error_at_push", "estop_at_push"):
-            value = getattr(self, key)
-            require(value is None or value >= 1, key, "pushes are counted from 1")
-        require(self.error_code >= 1, "error_code", "a controller error code is >= 1")
-
-
-@dataclass(frozen=True)
-class CameraConfig:
+class CameraConfig(DeviceConfig):
     """Shared by every camera: resolution, rate, and where it is mounted."""
+
+    role: ClassVar[str] = "camera"
 
     width: int = 640
     height: int = 480
@@ -99,38 +75,7 @@ class CameraConfig:
         require(0.001 <= self.timeout_s <= 60, "timeout_s", "must be within 0.001..60 s")
 
 
-@dataclass(frozen=True)
-class SimCameraConfig(CameraConfig):
-    """A rendered pinhole camera with RealSense-like intrinsics and a depth error model."""
-
-    type: Literal["sim"] = "sim"
-    fx: float = 615.0
-    fy: float = 615.0
-    cx: float | None = None  # default: image centre
-    cy: float | None = None
-    near: float = 0.07
-    far: float = 3.0
-    #: Depth noise std at 1 m (m); it grows with the square of the depth, as for stereo.
-    depth_noise_at_1m: float = 0.0
-    #: Fraction of pixels with no depth return.
-    dropout: float = 0.0
-    seed: int = 0
-    faults: CameraFaults = field(default_factory=CameraFaults)
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        require(0 < self.fx <= 20 * self.width, "fx", "must be within (0, 20 x width] px")
-        require(0 < self.fy <= 20 * self.height, "fy", "must be within (0, 20 x height] px")
-        if self.cx is not None:
-            require(0 <= self.cx < self.width, "cx", "must lie within the image")
-        if self.cy is not None:
-            require(0 <= self.cy < self.height, "cy", "must lie within the image")
-        require(self.seed >= 0, "seed", "must be >= 0")
-        require(0 < self.near < self.far <= 100, "near", "must satisfy 0 < near < far <= 100 m")
-        require(self.depth_noise_at_1m >= 0, "depth_noise_at_1m", "must be >= 0")
-        require(0 <= self.dropout < 1, "dropout", "must be within [0, 1)")
-
-
+@CameraConfig.register_subclass("realsense", "hardware.realsense:RealSenseCamera.from_context")
 @dataclass(frozen=True)
 class RealSenseConfig(CameraConfig):
     """An Intel RealSense D400 through pyrealsense2; empty `serial` takes the only device."""
@@ -140,8 +85,10 @@ class RealSenseConfig(CameraConfig):
 
 
 @dataclass(frozen=True)
-class PusherConfig:
+class PusherConfig(DeviceConfig):
     """Shared by every pusher: home pose, free-motion speed, pusher length."""
+
+    role: ClassVar[str] = "pusher"
 
     home: HomeConfig
     travel_speed: float = 0.05
@@ -153,25 +100,7 @@ class PusherConfig:
         require(0 <= self.tool_length <= 0.5, "tool_length", "must be within 0..0.5 m")
 
 
-@dataclass(frozen=True)
-class SimPusherConfig(PusherConfig):
-    """A pybullet xArm-like arm whose pusher tip moves the simulated object."""
-
-    type: Literal["sim"] = "sim"
-    #: The pusher sphere's radius (m).
-    tip_radius: float = 0.00475
-    #: Give up (unreachable) when IK leaves the tip this far from its target (m).
-    ik_tolerance: float = 0.002
-    #: Pace motions to the wall clock (for watching them live); otherwise as fast as it computes.
-    realtime: bool = False
-    faults: PusherFaults = field(default_factory=PusherFaults)
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        require(0.001 <= self.tip_radius <= 0.05, "tip_radius", "must be within 1..50 mm")
-        require(self.ik_tolerance > 0, "ik_tolerance", "must be > 0")
-
-
+@PusherConfig.register_subclass("xarm", "hardware.xarm:XArmPusher.from_context")
 @dataclass(frozen=True)
 class XArmConfig(PusherConfig):
     """A UFACTORY xArm 5 (Lite) through xarm-python-sdk."""
@@ -192,48 +121,24 @@ class XArmConfig(PusherConfig):
 
 
 @dataclass(frozen=True)
-class SceneConfig:
-    """The simulated table's one object: a library shape at a table pose (x, y m, yaw deg)."""
-
-    shape: str = "rect_10x8"
-    pose: tuple[float, float, float] = (0.4, 0.0, 0.0)
-    mass: float = 0.2
-    surface_friction: float = 0.5
-    contact_friction: float = 0.5
-    #: The centre of mass in the shape's frame (m), and the inertia's ratio to a uniform plate's.
-    com: tuple[float, float] = (0.0, 0.0)
-    inertia_ratio: float = 1.0
-
-    def __post_init__(self) -> None:
-        require(abs(self.pose[0]) <= 2 and abs(self.pose[1]) <= 2, "pose", "x, y within ±2 m")
-        require(all(abs(c) <= 0.2 for c in self.com), "com", "x, y within ±0.2 m")
-        require(0.01 <= self.inertia_ratio <= 100, "inertia_ratio", "must be within 0.01..100")
-        require(abs(self.pose[2]) <= 360, "pose", "yaw within ±360°")
-        require(0.01 <= self.mass <= 10.0, "mass", "must be within 0.01..10 kg")
-        for key in ("surface_friction", "contact_friction"):
-            require(0.01 <= getattr(self, key) <= 2.0, key, "must be within 0.01..2")
-
-
-CAMERA_TYPES: dict[str, type[CameraConfig]] = {"sim": SimCameraConfig, "realsense": RealSenseConfig}
-PUSHER_TYPES: dict[str, type[PusherConfig]] = {"sim": SimPusherConfig, "xarm": XArmConfig}
-
-
-@dataclass(frozen=True)
 class RigConfig:
-    """A whole rig: camera + pusher + safety limits (+ scene when anything is simulated)."""
+    """A whole rig: camera + pusher + safety limits (+ the shared world's section, `scene`)."""
 
     camera: CameraConfig
     pusher: PusherConfig
     safety: SafetyLimits
-    scene: SceneConfig | None
+    #: The config of the world the simulated devices share (e.g. sim_backend's SceneConfig).
+    scene: Any | None
     source: Path
 
     @property
     def simulated(self) -> bool:
-        return isinstance(self.camera, SimCameraConfig) or isinstance(self.pusher, SimPusherConfig)
+        """Some device lives in a shared (simulated) world."""
+        return any(_world(device) is not None for device in (self.camera, self.pusher))
 
 
-SECTIONS = ("camera", "pusher", "safety", "scene")
+#: The sections every rig has; the registered worlds' sections follow.
+SECTIONS = ("camera", "pusher", "safety")
 
 
 def load_rig_config(path: Path) -> RigConfig:
@@ -241,46 +146,51 @@ def load_rig_config(path: Path) -> RigConfig:
     path = Path(path)
     data = read_yaml(path)
     for key in data:
-        if key not in SECTIONS:
-            raise ConfigError(f"{path}: unknown section {key!r} (expected {', '.join(SECTIONS)})")
-    for key in ("camera", "pusher", "safety"):
+        if key not in SECTIONS and registry.world_type(key) is None:
+            expected = ", ".join(SECTIONS + registry.world_sections())
+            raise ConfigError(f"{path}: unknown section {key!r} (expected {expected})")
+    for key in SECTIONS:
         if key not in data:
             raise ConfigError(f"{path}: {key}: missing section")
-    camera = build(
-        _typed(CAMERA_TYPES, data["camera"], path, "camera"), data["camera"], f"{path}: camera"
-    )
-    pusher = build(
-        _typed(PUSHER_TYPES, data["pusher"], path, "pusher"), data["pusher"], f"{path}: pusher"
-    )
+    camera_type = _typed("camera", data["camera"], path)
+    camera = build(camera_type.config, data["camera"], f"{path}: camera")
+    pusher_type = _typed("pusher", data["pusher"], path)
+    pusher = build(pusher_type.config, data["pusher"], f"{path}: pusher")
     safety = build(SafetyLimits, data["safety"], f"{path}: safety")
-    scene = build(SceneConfig, data["scene"], f"{path}: scene") if "scene" in data else None
-    rig = RigConfig(camera, pusher, safety, scene, path)
-    sim_camera, sim_pusher = (
-        isinstance(camera, SimCameraConfig),
-        isinstance(pusher, SimPusherConfig),
-    )
-    if sim_camera != sim_pusher:
+    worlds = {
+        key: build(registry.world_type(key).config, data[key], f"{path}: {key}")
+        for key in data
+        if key not in SECTIONS
+    }
+    if camera_type.world != pusher_type.world:
         raise ConfigError(
             f"{path}: camera.type {camera.type!r} with pusher.type {pusher.type!r}: a rig is "
             "either all simulated or all real"
         )
-    if rig.simulated and scene is None:
-        raise ConfigError(f"{path}: scene: missing section (needed by the simulated devices)")
+    world = camera_type.world
+    if world is not None and world not in worlds:
+        raise ConfigError(f"{path}: {world}: missing section (needed by the simulated devices)")
+    scene = worlds[world] if world is not None else next(iter(worlds.values()), None)
     problem = safety.pose_problem(pusher.home.pose())
     if problem:
         raise ConfigError(f"{path}: pusher.home: {problem}")
     problem = safety.speed_problem(pusher.travel_speed)
     if problem:
         raise ConfigError(f"{path}: pusher.travel_speed: {problem}")
-    return rig
+    return RigConfig(camera, pusher, safety, scene, path)
 
 
-def _typed(registry: dict[str, type], section: object, path: Path, name: str) -> type:
+def _typed(role: str, section: object, path: Path) -> DeviceType:
     if not isinstance(section, dict):
-        raise ConfigError(f"{path}: {name}: expected a mapping")
+        raise ConfigError(f"{path}: {role}: expected a mapping")
     kind = section.get("type")
-    if not isinstance(kind, str) or kind not in registry:
-        raise ConfigError(
-            f"{path}: {name}.type: {kind!r} is not one of {', '.join(sorted(registry))}"
-        )
-    return registry[kind]
+    entry = registry.device_type(role, kind)
+    if entry is None:
+        known = ", ".join(sorted(registry.device_types(role)))
+        raise ConfigError(f"{path}: {role}.type: {kind!r} is not one of {known}")
+    return entry
+
+
+def _world(device: DeviceConfig) -> str | None:
+    entry = registry.device_type(device.role, getattr(device, "type", None))
+    return None if entry is None else entry.world

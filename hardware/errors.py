@@ -1,4 +1,8 @@
-"""The project's exception hierarchy (lives here because every package may import `hardware`)."""
+"""The root of the project's exceptions and the device and input errors every layer shares.
+
+The simulator's own errors are in `sim_backend.errors`, the application's in `pushbot.errors`;
+all derive from `PushbotError`, which the CLI prints as one line (exit code 2).
+"""
 
 from __future__ import annotations
 
@@ -13,22 +17,6 @@ class ConfigError(PushbotError):
 
 class InvalidInputError(PushbotError):
     """A user-supplied input (file, argument, polygon, frame) cannot be used."""
-
-
-class InvalidPolygonError(InvalidInputError):
-    """A polygon is not a simple, counter-clockwise polygon within the supported size range."""
-
-
-class DatasetError(PushbotError):
-    """A dataset directory or shard is missing, corrupt or inconsistent."""
-
-
-class SimulationError(PushbotError):
-    """The simulator could not carry out a request (e.g. the pusher lost the object)."""
-
-
-class CheckpointError(PushbotError):
-    """A model checkpoint or weight file is corrupt, of another version or for another model."""
 
 
 class DependencyError(PushbotError):
@@ -69,7 +57,3 @@ class MotionStoppedError(PusherError):
 
 class EmergencyStopError(PusherError):
     """The emergency-stop latch is set: all motion is refused until it is cleared."""
-
-
-class SessionFault(PushbotError):
-    """A device failed mid-session: motion stopped, everything recorded kept (exit code 3)."""

@@ -1,4 +1,4 @@
-"""The two device interfaces (depth source, pusher) and the behaviour every pusher shares."""
+"""The device interfaces (connection, depth source, pusher) and the behaviour drivers share."""
 
 from __future__ import annotations
 
@@ -6,26 +6,22 @@ import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
-from hardware.errors import (
-    EmergencyStopError,
-    MotionStoppedError,
-    NotConnectedError,
-    PusherError,
-)
+from hardware.errors import EmergencyStopError, MotionStoppedError, NotConnectedError, PusherError
 from hardware.types import Frame, PushCommand, PushResult, ToolPose, home_path
 
 #: Returns T_base_camera at the moment it is called (e.g. tool pose x hand-eye), or None.
 PoseProvider = Callable[[], "np.ndarray | None"]
+C = TypeVar("C", bound="Connectable")
 
 
-class DepthSource(ABC):
-    """An RGB-D camera: colour, depth in metres aligned to colour, intrinsics, pose, time."""
+class Connectable(ABC):
+    """Something a rig opens and closes: connect / disconnect / is_connected, and `with`."""
 
-    name = "camera"
+    name = "device"
 
     @abstractmethod
     def connect(self) -> None: ...
@@ -36,6 +32,53 @@ class DepthSource(ABC):
     @property
     @abstractmethod
     def is_connected(self) -> bool: ...
+
+    def __enter__(self: C) -> C:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.disconnect()
+
+
+class Device(Connectable):
+    """A driver's connection: it fills `_open`, `_close` and `_is_open` (it holds the device).
+
+    Connecting an open device and disconnecting a closed one do nothing.
+    """
+
+    def connect(self) -> None:
+        if not self._is_open:
+            self._open()
+
+    def disconnect(self) -> None:
+        if self._is_open:
+            self._close()
+
+    @property
+    def is_connected(self) -> bool:
+        """Open and, where the driver can tell, still answering."""
+        return self._is_open
+
+    def require_connected(self) -> None:
+        if not self.is_connected:
+            raise NotConnectedError(f"{self.name} is not connected; call connect() first")
+
+    @property
+    @abstractmethod
+    def _is_open(self) -> bool: ...
+
+    @abstractmethod
+    def _open(self) -> None: ...
+
+    @abstractmethod
+    def _close(self) -> None: ...
+
+
+class DepthSource(Device):
+    """An RGB-D camera: colour, depth in metres aligned to colour, intrinsics, pose, time."""
+
+    name = "camera"
 
     @abstractmethod
     def read(self, timeout: float = 1.0) -> Frame:
@@ -45,32 +88,11 @@ class DepthSource(ABC):
     def read_latest(self, timeout: float = 1.0) -> Frame:
         """The most recent frame, waiting at most `timeout` s when none has arrived yet."""
 
-    def require_connected(self) -> None:
-        if not self.is_connected:
-            raise NotConnectedError(f"{self.name} is not connected; call connect() first")
 
-    def __enter__(self) -> DepthSource:
-        self.connect()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()
-
-
-class Pusher(ABC):
+class Pusher(Connectable):
     """An arm holding a pusher: poses of the pusher tip in the base frame, SI units."""
 
     name = "pusher"
-
-    @abstractmethod
-    def connect(self) -> None: ...
-
-    @abstractmethod
-    def disconnect(self) -> None: ...
-
-    @property
-    @abstractmethod
-    def is_connected(self) -> bool: ...
 
     @property
     @abstractmethod
@@ -115,20 +137,14 @@ class Pusher(ABC):
     def clear_error(self) -> None:
         """Clear the device's error state after a fault and make it ready to move again."""
 
-    def __enter__(self) -> Pusher:
-        self.connect()
-        return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()
-
-
-class PusherDriver(Pusher):
+class PusherDriver(Device, Pusher):
     """A device driver: the latch, the stop flag and the motions built from linear moves.
 
-    Subclasses implement `_move_linear` (blocking; it must return early once `interrupted` is
-    true, which `stop` and `emergency_stop` make so from another thread), `_halt`,
-    `_halt_emergency`, `_release_emergency` and `_clear_error`. One command runs at a time.
+    Subclasses implement `Device`'s hooks, `_move_linear` (blocking; it must return early once
+    `interrupted` is true, which `stop` and `emergency_stop` make so from another thread),
+    `_halt`, `_halt_emergency`, `_release_emergency` and `_clear_error`. One command runs at a
+    time.
     """
 
     def __init__(self) -> None:
@@ -214,8 +230,7 @@ class PusherDriver(Pusher):
         self._raise_if_interrupted()
 
     def _require_motion_allowed(self) -> None:
-        if not self.is_connected:
-            raise NotConnectedError(f"{self.name} is not connected; call connect() first")
+        self.require_connected()
         if self._estop.is_set():
             raise EmergencyStopError(
                 f"{self.name}: emergency stop is latched; clear it before moving"

@@ -15,6 +15,7 @@ from hardware.config import RealSenseConfig
 from hardware.errors import CameraError, CameraTimeoutError
 from hardware.extras import import_extra
 from hardware.interfaces import DepthSource, PoseProvider
+from hardware.registry import DeviceContext
 from hardware.types import Frame, Intrinsics
 
 
@@ -33,9 +34,12 @@ class RealSenseCamera(DepthSource):
         self._align: Any = None
         self._depth_scale = 0.0
 
-    def connect(self) -> None:
-        if self._pipeline is not None:
-            return
+    @classmethod
+    def from_context(cls, config: RealSenseConfig, context: DeviceContext) -> RealSenseCamera:
+        """The registry's factory: the camera posed by the rig's pose provider."""
+        return cls(config, context.pose_provider)
+
+    def _open(self) -> None:
         rs = self._rs = import_extra("pyrealsense2", "realsense")
         serial = self._select_device(rs)
         cfg = self.config
@@ -77,15 +81,14 @@ class RealSenseCamera(DepthSource):
             )
         return wanted or serials[0]
 
-    def disconnect(self) -> None:
-        if self._pipeline is not None:
-            try:
-                self._pipeline.stop()
-            finally:
-                self._pipeline = None
+    def _close(self) -> None:
+        try:
+            self._pipeline.stop()
+        finally:
+            self._pipeline = None
 
     @property
-    def is_connected(self) -> bool:
+    def _is_open(self) -> bool:
         return self._pipeline is not None
 
     def read(self, timeout: float = 1.0) -> Frame:

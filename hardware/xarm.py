@@ -12,9 +12,10 @@ import math
 from typing import Any
 
 from hardware.config import XArmConfig
-from hardware.errors import PusherError
+from hardware.errors import NotConnectedError, PusherError
 from hardware.extras import import_extra
 from hardware.interfaces import PusherDriver
+from hardware.registry import DeviceContext
 from hardware.safety import SafetyLimits
 from hardware.types import ToolPose, require_pointing_down
 
@@ -72,10 +73,13 @@ class XArmPusher(PusherDriver):
         self.warn_code = 0
         self._needs_ready = False  # after a stop the controller sits in state 4
 
+    @classmethod
+    def from_context(cls, config: XArmConfig, context: DeviceContext) -> XArmPusher:
+        """The registry's factory: the arm with the rig's safety limits."""
+        return cls(config, context.rig.safety)
+
     # -- connection and bring-up --
-    def connect(self) -> None:
-        if self._arm is not None:
-            return
+    def _open(self) -> None:
         sdk = import_extra("xarm.wrapper", "xarm")
         try:
             arm = sdk.XArmAPI(self.config.ip, is_radian=False)
@@ -115,11 +119,14 @@ class XArmPusher(PusherDriver):
         self._check(arm.set_mode(0), "set_mode(0)")
         self._check(arm.set_state(0), "set_state(0)")
 
-    def disconnect(self) -> None:
+    def _close(self) -> None:
         arm, self._arm = self._arm, None
-        if arm is not None:
-            arm.release_error_warn_changed_callback(self._on_error_warn)
-            arm.disconnect()
+        arm.release_error_warn_changed_callback(self._on_error_warn)
+        arm.disconnect()
+
+    @property
+    def _is_open(self) -> bool:
+        return self._arm is not None
 
     @property
     def is_connected(self) -> bool:
@@ -210,8 +217,9 @@ class XArmPusher(PusherDriver):
 
     # -- helpers --
     def _require_arm(self) -> None:
+        """NotConnectedError unless the SDK's handle is held (its own calls tell a lost link)."""
         if self._arm is None:
-            raise PusherError(f"{self.name} is not connected; call connect() first")
+            raise NotConnectedError(f"{self.name} is not connected; call connect() first")
 
     def _check(self, code: Any, what: str) -> None:
         """Raise PusherError unless the SDK call succeeded (some calls return `[code, ...]`)."""

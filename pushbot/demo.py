@@ -96,7 +96,7 @@ def write_rig_config(directory: Path, obj: DemoObject, handeye: str | None = Non
 
 def calibrate(directory: Path, obj: DemoObject) -> tuple[Path, dict[str, Any]]:
     """Hand-eye calibration in the stand-in (a board on the table), then the rig that uses it."""
-    from pushbot.cli_handeye import run_handeye
+    from pushbot.rig.handeye import run_handeye
 
     bare = write_rig_config(directory, obj)
     report = run_handeye(bare, directory / "handeye.yaml", progress=False)
@@ -104,10 +104,161 @@ def calibrate(directory: Path, obj: DemoObject) -> tuple[Path, dict[str, Any]]:
 
 
 def target_after_priors(operator: Any, spec: str | None, seed: int) -> np.ndarray:
-    from pushbot.sessions import PRIOR, open_priors, target_from_spec
+    from pushbot.sessions.runners import PRIOR, open_priors
+    from pushbot.sessions.targets import target_from_spec
 
     done, _ = open_priors(operator.root / "priors").pushes(PRIOR)
     if not done:
         raise InvalidInputError("the prior pushes did not complete")
     pose = np.asarray(done[-1]["after_pose"], dtype=float)
     return target_from_spec(spec, pose, 0.3, operator.rig.config.safety, seed)
+
+
+@dataclass(frozen=True)
+class DemoRequest:
+    """What `pushbot demo` was asked for (see its --help)."""
+
+    headless: bool = False
+    seed: int = 0
+    object: str | None = None
+    target: str | None = None
+    record: Path | None = None
+    out: Path | None = None
+    host: str = "127.0.0.1"
+    port: int = 8080
+    token: str | None = None
+    exit_when_done: bool = False
+    json_out: Path | None = None
+
+    @property
+    def directory(self) -> Path:
+        return self.out or Path("runs") / f"demo-{self.seed}"
+
+    @property
+    def recording(self) -> Path:
+        return self.record or self.directory / "demo.rrd"
+
+
+def check_demo(request: DemoRequest) -> None:
+    """Refuse what cannot work before anything starts (one line each, exit code 2)."""
+    from pushbot.sessions.targets import parse_target
+    from pushbot.ui.server import check_port
+
+    check_port(request.port)
+    if request.target:  # the demo's table is known: an unreachable target is refused now
+        parse_target(request.target, *WORKSPACE)
+    out = request.out
+    if out is not None and out.exists() and not out.is_dir():
+        raise InvalidInputError(f"--out {out} is a file, not a directory")
+    if (request.directory / "priors").exists():
+        raise InvalidInputError(
+            f"{request.directory} holds an earlier demo run: remove it or give --out"
+        )
+    recording = request.recording
+    if recording.suffix != ".rrd":
+        raise InvalidInputError(f"--record must name a .rrd file, got {recording}")
+    for parent in {recording.parent, *([request.json_out.parent] if request.json_out else [])}:
+        if parent.exists() and not parent.is_dir():
+            raise InvalidInputError(f"{parent} is a file: it cannot hold the demo's output")
+
+
+def run_demo(request: DemoRequest) -> dict[str, Any]:
+    """The demo, printing as it goes (the UI's address first, the recording's path last); its
+    result (also written to `json_out`). With the UI it stays up until Ctrl-C unless
+    `exit_when_done`."""
+    from pushbot.sessions.observers import MessagePrinter, Observer, ProgressObserver
+    from pushbot.sessions.operator import Operator, OperatorState
+    from pushbot.sessions.recording import read_summary, summary_table
+    from pushbot.ui.serve import wait_for_interrupt
+    from pushbot.ui.server import check_host, open_server, operator_url, stop_server
+
+    out, recording = request.directory, request.recording
+    obj = pick_object(request.seed, request.object)
+    server = ui = token = None
+    if not request.headless:
+        token = check_host(request.host, request.token)
+        server = open_server(request.host, request.port)  # before the minute of set-up
+        print(f"pushbot UI: {operator_url(request.host, server.get_port(), token)}", flush=True)
+    print(f"object: {obj.describe()}")
+    config, report = calibrate(out, obj)
+    r = report["residuals"]
+    print(
+        f"hand-eye calibration in the stand-in: {r['views']} views, reprojection "
+        f"{r['reprojection_rms_px']:.2f} px, {r['true_mount_error_mm']:.2f} mm from the true "
+        "mount"
+    )
+    from pushbot.rig.build import build_rig
+
+    rig = build_rig(config)
+    rig.connect()
+    try:
+        observers: list[Observer] = []
+        progress = None
+        if request.headless:
+            progress = ProgressObserver(12 + 14, "demo pushes")
+            observers.append(progress)
+        else:
+            observers.append(MessagePrinter())
+        operator = Operator(rig, out, observers, seed=request.seed, recording=recording)
+        if server is not None:
+            from pushbot.ui.app import WebUI
+
+            ui = WebUI(server, operator, token)
+            operator.observer.observers.append(ui)
+        operator.collect_priors()
+        operator.wait()
+        _raise_fault(operator)
+        if not operator.set_target(target_after_priors(operator, request.target, request.seed)):
+            raise InvalidInputError("the target is outside the workspace: unreachable")
+        operator.plan()
+        operator.wait_for_state(OperatorState.WAITING)
+        operator.run()
+        operator.wait()
+        _raise_fault(operator)
+        if progress is not None:
+            progress.close()
+        trial = operator.trial
+        if trial is None:
+            raise InvalidInputError("the trial did not start (see the messages above)")
+        operator.recorder.close()
+        result = {
+            "success": bool(trial.success),
+            "pushes": int(trial.steps),
+            "final_error_m": float(trial.distance),
+            "recording": str(recording),
+            "object": obj.shape.name,
+            "target": trial.target.tolist(),
+        }
+        if request.headless:
+            print(summary_table(read_summary(recording)))
+        word = "reached the target" if trial.success else "did not reach the target"
+        print(
+            f"{word} in {trial.steps} pushes: {trial.distance * 1000:.0f} mm from it "
+            f"(success within {trial.config.threshold_m * 1000:.0f} mm)"
+        )
+        if request.json_out:
+            from hardware.files import atomic_write_json
+
+            request.json_out.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_json(request.json_out, result)
+        if server is not None and not request.exit_when_done:
+            print("the UI stays up for review; Ctrl-C to stop")
+            print(f"recording: {recording}", flush=True)
+            wait_for_interrupt()
+        else:
+            print(f"recording: {recording}")
+    finally:
+        if ui is not None:
+            ui.close()
+        if server is not None:
+            stop_server(server)
+        rig.disconnect()
+    return result
+
+
+def _raise_fault(operator: Any) -> None:
+    """A device fault that ended the operator's job ends the demo too (exit code 3)."""
+    from pushbot.errors import SessionFault
+
+    if isinstance(operator.error, SessionFault):
+        raise operator.error

@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from hardware.files import atomic_write_text
 from sim_backend.geometry import (
     convex_split,
     is_convex,
@@ -512,11 +511,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args.out}: {'up to date' if same else 'differs'}")
         return 0 if same else 1
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=args.out.parent, prefix=".shapes-", suffix=".json")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, args.out)
+    atomic_write_text(args.out, text)
     n_convex = sum(is_convex(np.asarray(s["vertices"])) for s in doc["shapes"])
     print(
         f"wrote {args.out}: {len(doc['shapes'])} shapes ({n_convex} convex, "

@@ -19,7 +19,7 @@ pushbot dataset generate --out data/simpush --shapes train --configs 16 --worker
 cp runs/budget/anp.pt runs/anp.pt
 pushbot train --data data/simpush data/simpush-s1 --model anp --resume --epochs 14 \
   --max-minutes 45 --out runs/anp.pt
-python -c "from pushbot.checkpoint import export_checkpoint as e; \
+python -c "from pushbot.model.checkpoint import export_checkpoint as e; \
 e('runs/anp.pt', 'pushbot/checkpoints/anp.pt')"
 # 5. Table 3 on the held-out test shapes, and the speed of one push-affordance map.
 pushbot evaluate prediction --data data/simpush --split test \

@@ -16,7 +16,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hardware.errors import InvalidInputError, InvalidPolygonError
+from hardware.errors import InvalidInputError
+from sim_backend.errors import InvalidPolygonError
 from sim_backend.geometry import polygon_area, polygon_centroid
 
 ArrayLike2 = Sequence[float] | np.ndarray

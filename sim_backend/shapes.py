@@ -200,3 +200,11 @@ def load_polygon_file(path: str | Path) -> Shape:
         )
     vertices = validate_polygon(name, np.asarray(raw, dtype=np.float64), source=str(p))
     return Shape(name=name, vertices=vertices, split="user")
+
+
+def shapes_with_polygons(spec: str | None, polygons: list[Path], default: str) -> list[Shape]:
+    """The library shapes of `spec` and then those of the polygon files. Without a `spec`:
+    `default`'s shapes, or none when polygon files are given."""
+    loaded = [load_polygon_file(p) for p in polygons]
+    chosen = spec if spec is not None else (None if loaded else default)
+    return (select_shapes(chosen) if chosen else []) + loaded

@@ -14,12 +14,14 @@ import time
 import numpy as np
 import pybullet_data
 
-from hardware.config import SimPusherConfig
 from hardware.errors import PusherError
 from hardware.interfaces import PusherDriver
+from hardware.registry import DeviceContext
 from hardware.types import ToolPose, require_pointing_down
 from sim_backend.bullet import p
-from sim_backend.physics import PUSHER_MAX_FORCE, wrap_angle
+from sim_backend.config import SimPusherConfig
+from sim_backend.physics import PUSHER_MAX_FORCE
+from sim_backend.planar import wrap_angle
 from sim_backend.sim_scene import SimScene
 
 ARM_URDF = "xarm/xarm6_robot.urdf"
@@ -59,11 +61,14 @@ class SimArmPusher(PusherDriver):
             p.changeDynamics(pusher, -1, linearDamping=0.0, physicsClientId=c)
         self._drive: int | None = None
 
+    @classmethod
+    def from_context(cls, config: SimPusherConfig, context: DeviceContext) -> SimArmPusher:
+        """The registry's factory: the arm in the rig's scene."""
+        return cls(context.world, config)
+
     # -- connection --
-    def connect(self) -> None:
+    def _open(self) -> None:
         """Bring the arm up at its home pose (the stand-in starts there)."""
-        if self._connected:
-            return
         self._set_tip(self.config.home.pose(), tolerance=self.config.ik_tolerance)
         c = self.scene.client
         with self.scene.lock:
@@ -80,7 +85,7 @@ class SimArmPusher(PusherDriver):
         self._connected = True
         self.push_count = 0
 
-    def disconnect(self) -> None:
+    def _close(self) -> None:
         if self._drive is not None and self.scene.client >= 0:
             with self.scene.lock:
                 p.removeConstraint(self._drive, physicsClientId=self.scene.client)
@@ -88,7 +93,7 @@ class SimArmPusher(PusherDriver):
         self._connected = False
 
     @property
-    def is_connected(self) -> bool:
+    def _is_open(self) -> bool:
         return self._connected
 
     def tool_pose(self) -> ToolPose:

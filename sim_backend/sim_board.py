@@ -56,3 +56,19 @@ def add_chessboard(
                     0, -1, ink, [x, y, SHEET_THICKNESS + INK / 2], quaternion, physicsClientId=c
                 )
     return SHEET_THICKNESS + INK
+
+
+#: Where the object is set aside while the board lies on the table.
+ASIDE = (2.0, 2.0, 0.0)
+
+
+def lay_board_in_view(
+    scene: SimScene, T_base_camera: np.ndarray, table_z: float, cols: int, rows: int, square: float
+) -> float:
+    """Set the object aside and lay a chessboard where the camera's optical axis meets the
+    table; returns the board top's height."""
+    with scene.lock:
+        scene.world.set_pose(np.array(ASIDE))
+    origin, axis = T_base_camera[:3, 3], T_base_camera[:3, 2]
+    hit = origin + axis * ((table_z - origin[2]) / axis[2])
+    return add_chessboard(scene, cols, rows, square, (hit[0], hit[1]), 0.0)

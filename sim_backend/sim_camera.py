@@ -12,11 +12,12 @@ import time
 
 import numpy as np
 
-from hardware.config import SimCameraConfig
 from hardware.errors import CameraTimeoutError
 from hardware.interfaces import DepthSource, PoseProvider
+from hardware.registry import DeviceContext
 from hardware.types import Frame, Intrinsics
 from sim_backend.bullet import p
+from sim_backend.config import SimCameraConfig
 from sim_backend.sim_scene import SimScene
 
 #: OpenGL's camera looks down its -z with y up; the optical frame looks down +z with y down.
@@ -71,15 +72,20 @@ class SimDepthCamera(DepthSource):
         self._delivered = 0
         self._last_stamp = -math.inf
 
-    def connect(self) -> None:
+    @classmethod
+    def from_context(cls, config: SimCameraConfig, context: DeviceContext) -> SimDepthCamera:
+        """The registry's factory: the camera in the rig's scene, posed by its pose provider."""
+        return cls(context.world, config, context.pose_provider)
+
+    def _open(self) -> None:
         self._connected = True
         self._delivered = 0
 
-    def disconnect(self) -> None:
+    def _close(self) -> None:
         self._connected = False
 
     @property
-    def is_connected(self) -> bool:
+    def _is_open(self) -> bool:
         return self._connected
 
     def read(self, timeout: float = 1.0) -> Frame:

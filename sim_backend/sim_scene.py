@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import math
 import threading
+from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
-from hardware.config import SceneConfig
 from hardware.errors import ConfigError, InvalidInputError
 from sim_backend.bullet import p
-from sim_backend.physics import DATASET_SETTINGS, PushWorld, SimSettings
+from sim_backend.config import SceneConfig
+from sim_backend.physics import PushWorld
+from sim_backend.planar import DATASET_SETTINGS, SimSettings
 from sim_backend.properties import ObjectProperties
 from sim_backend.shapes import get_shape
 
@@ -49,6 +52,11 @@ class SimScene:
         self.world.set_pose(np.array([x, y, math.radians(yaw_deg)]))
         self.world.settle()
         self._add_table()
+
+    @classmethod
+    def for_rig(cls, scene: SceneConfig, rig: Any) -> SimScene:
+        """The registry's world factory: the pusher sphere as large as the rig's pusher tip."""
+        return cls(scene, replace(DATASET_SETTINGS, pusher_radius=rig.pusher.tip_radius))
 
     def _add_table(self) -> None:
         """Colour the floor plane as a table (pybullet draws it as a checkerboard by default)."""

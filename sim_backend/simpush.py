@@ -15,8 +15,7 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -25,20 +24,28 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from hardware.errors import DatasetError, InvalidInputError
+from hardware.errors import InvalidInputError
+from hardware.files import atomic_write
 from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
+from sim_backend.errors import DatasetError
 from sim_backend.geometry import (
     perimeter_length,
     perimeter_point,
     rasterize_polygon,
     transform_points,
 )
-from sim_backend.physics import DATASET_SETTINGS, PushWorld, SimSettings
+from sim_backend.physics import PushWorld
+from sim_backend.planar import DATASET_SETTINGS, SimSettings
 from sim_backend.properties import CONFIGURATIONS_PER_SHAPE, draw_configurations, shape_seed
 from sim_backend.shapes import Shape
+from sim_backend.shards import (
+    FORMAT,
+    FORMAT_VERSION,
+    pack_mask,
+    read_manifest,
+    shard_relpath,
+)
 
-FORMAT = "pushbot-simpush"
-FORMAT_VERSION = 1
 CONTACT_POINTS = 18
 DIRECTIONS_DEG = tuple(float(a) for a in np.linspace(-75.0, 75.0, 10))
 PUSH_LENGTH_M = 0.03
@@ -54,19 +61,6 @@ class ShardTask:
     seed: int
     path: str
     settings: SimSettings = DATASET_SETTINGS
-
-
-def shard_relpath(shape_name: str, config_index: int) -> str:
-    return f"shards/{shape_name}/{config_index:03d}.parquet"
-
-
-def pack_mask(mask: np.ndarray) -> bytes:
-    return np.packbits(mask.astype(bool)).tobytes()
-
-
-def unpack_mask(blob: bytes, size: int = MASK_SIZE) -> np.ndarray:
-    bits = np.unpackbits(np.frombuffer(blob, dtype=np.uint8))[: size * size]
-    return bits.reshape(size, size)
 
 
 def push_plan(shape: Shape, rng: np.random.Generator) -> list[tuple[float, float]]:
@@ -193,22 +187,10 @@ def write_shard(task: ShardTask) -> tuple[str, int]:
         else:
             arrays[name] = pa.array(np.asarray(cols[name], dtype=np.float64))
     table = pa.table(arrays)
-    atomic_write(Path(task.path), lambda tmp: pq.write_table(table, tmp, compression="zstd"))
-    return task.path, table.num_rows
-
-
-def atomic_write(path: Path, write: Callable[[str], Any]) -> None:
-    """Call `write(tmp_path)` then rename onto `path`; nothing half-written is ever left."""
+    path = Path(task.path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"), durable=True)
+    return task.path, table.num_rows
 
 
 # -- the run --------------------------------------------------------------------------------
@@ -258,19 +240,6 @@ def _check_compatible(plan: GenerationPlan, manifest: dict[str, Any]) -> None:
             raise DatasetError(f"{plan.out}: shape {shape.name!r} exists with other vertices")
 
 
-def read_manifest(directory: Path) -> dict[str, Any]:
-    path = Path(directory) / "manifest.json"
-    if not path.is_file():
-        raise DatasetError(f"{directory}: not a pushbot dataset (no manifest.json)")
-    try:
-        manifest = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise DatasetError(f"{path}: unreadable manifest ({err})") from err
-    if manifest.get("format") != FORMAT:
-        raise DatasetError(f"{path}: not a {FORMAT} manifest")
-    return manifest
-
-
 def write_manifest(plan: GenerationPlan, previous: dict[str, Any] | None) -> dict[str, Any]:
     """Rebuild the manifest from the shard files that exist (the files are the truth)."""
     manifest = plan.header()
@@ -280,7 +249,7 @@ def write_manifest(plan: GenerationPlan, previous: dict[str, Any] | None) -> dic
     shards = {}
     for name in sorted(shapes):
         folder = plan.out / "shards" / name
-        for f in sorted(folder.glob("*.parquet")) if folder.is_dir() else []:
+        for f in sorted(folder.glob("[!.]*.parquet")) if folder.is_dir() else []:  # not temps
             rows = pq.ParquetFile(f).metadata.num_rows
             shards[f"{name}/{f.stem}"] = {
                 "shape": name,
@@ -291,7 +260,8 @@ def write_manifest(plan: GenerationPlan, previous: dict[str, Any] | None) -> dic
     manifest["shapes"] = shapes
     manifest["shards"] = shards
     text = json.dumps(manifest, indent=1)
-    atomic_write(plan.out / "manifest.json", lambda tmp: Path(tmp).write_text(text))
+    plan.out.mkdir(parents=True, exist_ok=True)
+    atomic_write(plan.out / "manifest.json", lambda tmp: Path(tmp).write_text(text), durable=True)
     return manifest
 
 
@@ -378,42 +348,3 @@ def _run_ray(tasks: Sequence[ShardTask], workers: int) -> Iterable[tuple[str, in
             ray.cancel(ref, force=True)
         if started:
             ray.shutdown()
-
-
-# -- reading ---------------------------------------------------------------------------------
-
-
-def dataset_info(directory: Path) -> dict[str, Any]:
-    """Counts, shapes, configurations, mean |translation| and |rotation|, disk size."""
-    directory = Path(directory)
-    manifest = read_manifest(directory)
-    shards = manifest.get("shards", {})
-    translations: list[np.ndarray] = []
-    rotations: list[np.ndarray] = []
-    per_shape: dict[str, int] = {}
-    for entry in shards.values():
-        path = directory / entry["file"]
-        try:
-            t = pq.read_table(path, columns=["dx", "dy", "dtheta"])
-        except (OSError, pa.ArrowInvalid) as err:
-            raise DatasetError(f"{path}: unreadable shard ({err})") from err
-        dx, dy, dth = (t.column(c).to_numpy() for c in ("dx", "dy", "dtheta"))
-        translations.append(np.hypot(dx, dy))
-        rotations.append(np.abs(dth))
-        per_shape[entry["shape"]] = per_shape.get(entry["shape"], 0) + 1
-    trans = np.concatenate(translations) if translations else np.zeros(0)
-    rot = np.concatenate(rotations) if rotations else np.zeros(0)
-    size = sum(f.stat().st_size for f in directory.rglob("*") if f.is_file())
-    return {
-        "directory": str(directory),
-        "pushes": int(trans.size),
-        "shards": len(shards),
-        "shapes": len(per_shape),
-        "shape_names": sorted(per_shape),
-        "configurations": len(shards),
-        "configurations_per_shape": per_shape,
-        "mean_translation_mm": float(trans.mean() * 1000) if trans.size else 0.0,
-        "mean_rotation_deg": float(np.degrees(rot.mean())) if rot.size else 0.0,
-        "disk_bytes": int(size),
-        "seed": manifest.get("seed"),
-    }

@@ -10,7 +10,8 @@ import numpy as np
 
 from hardware.errors import InvalidInputError
 from sim_backend.geometry import perimeter_point
-from sim_backend.physics import DATASET_SETTINGS, PushOutcome, PushWorld, SimSettings
+from sim_backend.physics import PushOutcome, PushWorld
+from sim_backend.planar import DATASET_SETTINGS, SimSettings
 from sim_backend.properties import (
     CONTACT_FRICTIONS,
     INERTIA_RATIO_RANGE,

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from pushbot.training import TrainConfig, train
+from pushbot.model.training import TrainConfig, train
 from sim_backend.shapes import get_shape
 from sim_backend.simpush import GenerationPlan, generate
 

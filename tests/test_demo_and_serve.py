@@ -12,20 +12,13 @@ from pathlib import Path
 
 import pytest
 from rerun.chunk import RrdReader
+from support import free_port
 
 from pushbot.cli import main
-from pushbot.recording import read_summary
+from pushbot.sessions.recording import read_summary
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM = ROOT / "configs" / "sim.yaml"
-
-
-def free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.mark.slow
@@ -102,7 +95,7 @@ def test_serve_prints_its_address_serves_the_page_and_stops_cleanly(tmp_path):
 
 @pytest.mark.slow
 def test_review_web_serves_reruns_viewer_for_a_recording(tmp_path):
-    from pushbot.recording import Recorder
+    from pushbot.sessions.recording import Recorder
 
     recorder = Recorder(tmp_path / "r.rrd", "test")
     recorder.on_message("hello")

@@ -5,15 +5,19 @@ from __future__ import annotations
 import json
 
 import pytest
+from support import mode, umask
 
 from pushbot.cli import main
 
 
 def test_a_small_protocol_reports_table_7(tmp_path, capsys):
     out, table, plot = tmp_path / "p.json", tmp_path / "t7.md", tmp_path / "fig15.png"
-    assert main(["evaluate", "planning", "--objects", "rect_18x5", "--configs", "1", "--targets",
-                 "1", "--planners", "proposed,baseline", "--json", str(out), "--markdown",
-                 str(table), "--plot", str(plot), "--seed", "2"]) == 0  # fmt: skip
+    with umask(0o022):
+        assert main(["evaluate", "planning", "--objects", "rect_18x5", "--configs", "1",
+                     "--targets", "1", "--planners", "proposed,baseline", "--json", str(out),
+                     "--markdown", str(table), "--plot", str(plot), "--seed",
+                     "2"]) == 0  # fmt: skip
+    assert mode(out) == mode(table) == mode(plot) == 0o644  # reports are ordinary files
     report = json.loads(out.read_text())
     for name in ("proposed", "baseline"):
         stats = report["planners"][name]

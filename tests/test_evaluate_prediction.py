@@ -7,10 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support import mode, umask
 
-from pushbot.bench_affordance import run_bench
+from pushbot.bench.affordance import run_bench
 from pushbot.cli import main
-from pushbot.evaluate_prediction import evaluate_prediction, trimmed_stats
+from pushbot.eval.prediction import evaluate_prediction, trimmed_stats
 
 
 def test_trimmed_stats_use_the_5th_to_95th_percentile() -> None:
@@ -24,10 +25,13 @@ def test_report_has_table3_keys_for_every_model(
     tiny_dataset: Path, tiny_checkpoint: Path, tmp_path: Path, capsys
 ) -> None:
     out_json, out_md = tmp_path / "r.json", tmp_path / "r.md"
-    code = main(["evaluate", "prediction", "--data", str(tiny_dataset), "--checkpoints",
-                 str(tiny_checkpoint), "--models", "knn,prior_mean", "--tuples-per-config", "6",
-                 "--json", str(out_json), "--markdown", str(out_md), "--no-progress"])  # fmt: skip
+    with umask(0o022):
+        code = main(["evaluate", "prediction", "--data", str(tiny_dataset), "--checkpoints",
+                     str(tiny_checkpoint), "--models", "knn,prior_mean", "--tuples-per-config",
+                     "6", "--json", str(out_json), "--markdown", str(out_md),
+                     "--no-progress"])  # fmt: skip
     assert code == 0
+    assert mode(out_json) == mode(out_md) == 0o644  # reports are ordinary files
     report = json.loads(out_json.read_text())
     assert set(report["models"]) == {"anp", "knn", "prior_mean"}
     assert report["mean_translation_mm"] > 1.0 and report["mean_rotation_deg"] > 0.1
@@ -89,10 +93,10 @@ def test_polygon_file_shapes_count_as_test_shapes(tmp_path: Path) -> None:
     # also for a polygon whose reference point is elsewhere.
     import pyarrow.parquet as pq
 
-    from pushbot.representation import RepresentationConfig, mask_centroid, rotation
-    from pushbot.tuples import read_shard, select_shards, shard_tuples
+    from pushbot.model.representation import RepresentationConfig, mask_centroid, rotation
+    from pushbot.model.tuples import read_shard, select_shards, shard_tuples
     from sim_backend.geometry import transform_points
-    from sim_backend.simpush import unpack_mask
+    from sim_backend.shards import unpack_mask
 
     _, _, shard = select_shards(data, "test")[0]
     tup = shard_tuples(read_shard(shard), 1, np.random.default_rng(0), RepresentationConfig(),

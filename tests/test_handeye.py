@@ -13,10 +13,10 @@ from scipy.spatial.transform import Rotation
 from calibration.board import Board, Detection
 from calibration.files import load_handeye
 from calibration.handeye import BoardView, angle_deg, board_pose, solve_handeye
-from hardware.config import load_rig_config
 from hardware.errors import InvalidInputError
 from hardware.types import Intrinsics
 from pushbot.cli import main
+from pushbot.rig.build import load_rig_config
 
 SIM = Path(__file__).resolve().parents[1] / "configs" / "sim.yaml"
 K = Intrinsics(640, 480, 615.0, 615.0, 319.5, 239.5)
@@ -139,7 +139,7 @@ def test_the_rig_uses_a_handeye_file_named_in_its_config(tmp_path):
     import yaml
 
     from calibration.files import HandEyeCalibration, save_handeye
-    from pushbot.rig import build_rig
+    from pushbot.rig.build import build_rig
 
     T = np.eye(4)
     T[:3, 3] = [0.05, 0.01, -0.12]

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 import torch
 
-from pushbot.checkpoint import Normalisation, build_model
-from pushbot.models import REFERENCES, TRAINABLE
-from pushbot.networks import ResNet50Stem, load_resnet50_weights
-from pushbot.representation import RepresentationConfig
-from pushbot.training import compute_loss, to_torch
-from pushbot.tuples import PRIORS, collate, read_shard, select_shards, shard_tuples
+from pushbot.model.checkpoint import Normalisation, build_model
+from pushbot.model.networks import ResNet50Stem, load_resnet50_weights
+from pushbot.model.registry import REFERENCES, TRAINABLE
+from pushbot.model.representation import RepresentationConfig
+from pushbot.model.training import compute_loss, to_torch
+from pushbot.model.tuples import PRIORS, collate, read_shard, select_shards, shard_tuples
 
 REP = RepresentationConfig(crop_px=32)
 NORM = Normalisation(translation_m=0.01, rotation_rad=0.1)
@@ -113,7 +113,7 @@ def test_resnet50_weights_initialise_the_paper_backbone(tmp_path: Path) -> None:
 
 
 def test_a_file_that_is_not_resnet50_is_refused(tmp_path: Path) -> None:
-    from hardware.errors import CheckpointError
+    from pushbot.errors import CheckpointError
 
     torch.save({"conv1.weight": torch.zeros(64, 3, 7, 7)}, tmp_path / "partial.pth")
     with pytest.raises(CheckpointError, match="not a torchvision ResNet50"):
@@ -124,7 +124,7 @@ def test_a_file_that_is_not_resnet50_is_refused(tmp_path: Path) -> None:
 
 
 def test_the_torch_free_catalogue_lists_the_registry():
-    from pushbot.model_catalogue import ALL_MODEL_NAMES
-    from pushbot.models import ALL_MODELS
+    from pushbot.model.catalogue import ALL_MODEL_NAMES
+    from pushbot.model.registry import ALL_MODELS
 
     assert ALL_MODEL_NAMES == ALL_MODELS

@@ -14,11 +14,11 @@ from scipy.spatial.transform import Rotation
 
 from calibration.perception import PerceptionConfig, mask_pose, perceive
 from calibration.tracking import RotationTracker
-from hardware.config import SceneConfig, SimCameraConfig
 from hardware.errors import InvalidInputError
 from hardware.types import Intrinsics
 from pushbot.cli import main
-from pushbot.evaluate_perception import evaluate_masks
+from pushbot.eval.perception import evaluate_masks
+from sim_backend.config import SceneConfig, SimCameraConfig
 from sim_backend.geometry import rasterize_polygon
 from sim_backend.shapes import get_shape
 from sim_backend.sim_camera import SimDepthCamera
@@ -259,7 +259,7 @@ def test_bench_perception_reports_its_keys(capsys):
 def test_the_simulated_rigs_own_frames_give_the_objects_pose():
     """Eye in hand end to end: the arm's pose x the mount places the camera; perception then
     finds the object where the simulator has it."""
-    from pushbot.rig import build_rig
+    from pushbot.rig.build import build_rig
 
     rig = build_rig(Path(__file__).resolve().parents[1] / "configs" / "sim.yaml")
     with rig:

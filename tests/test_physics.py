@@ -10,11 +10,8 @@ from shapely.geometry import Polygon
 
 from sim_backend.bullet import p
 from sim_backend.geometry import convex_split, rasterize_polygon, transform_points
-from sim_backend.physics import (
-    REFERENCE_SETTINGS,
-    PushWorld,
-    prism_inertia,
-)
+from sim_backend.physics import PushWorld, prism_inertia
+from sim_backend.planar import REFERENCE_SETTINGS
 from sim_backend.properties import ObjectProperties
 from sim_backend.shapes import get_shape
 
@@ -224,8 +221,8 @@ def test_sticking_pushes_follow_the_limit_surface_model():
 
     Measured at 1.2x (docs/simulator.md); the teleported pusher this replaced gave 1.7x.
     """
-    from pushbot.bench_sim import limit_surface_agreement
-    from sim_backend.physics import DATASET_SETTINGS
+    from pushbot.bench.sim import limit_surface_agreement
+    from sim_backend.planar import DATASET_SETTINGS
 
     result = limit_surface_agreement(DATASET_SETTINGS)
     assert result["mean_translation_error_mm"] < 2.5

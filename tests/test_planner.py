@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from hardware.errors import InvalidInputError, SimulationError
-from pushbot.affordance import AffordancePredictor
-from pushbot.planner import (
+from hardware.errors import InvalidInputError
+from pushbot.model.affordance import AffordancePredictor
+from pushbot.planning.planner import (
     AffordanceMap,
     PlannerConfig,
     choose,
@@ -18,7 +18,9 @@ from pushbot.planner import (
     efficient_actions,
     mask_contour,
 )
-from pushbot.planning_trial import SimTable, collect_priors, run_trial
+from pushbot.planning.sim_table import SimTable
+from pushbot.planning.trial import collect_priors, run_trial
+from sim_backend.errors import SimulationError
 from sim_backend.geometry import rasterize_polygon
 from sim_backend.properties import draw_configurations
 from sim_backend.shapes import get_shape
@@ -161,8 +163,8 @@ def test_a_trial_through_the_rigs_hardware_interfaces(predictor):
     camera and perception: the object really ends within 3 cm of its target."""
     from pathlib import Path
 
-    from pushbot.planning_trial import RigTable
-    from pushbot.rig import build_rig
+    from pushbot.planning.rig_table import RigTable
+    from pushbot.rig.build import build_rig
 
     rig = build_rig(Path(__file__).resolve().parents[1] / "configs" / "sim.yaml")
     targets = []

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hardware.errors import InvalidInputError
-from pushbot.representation import (
+from pushbot.model.representation import (
     RepresentationConfig,
     action_maps,
     crop_mask,
@@ -20,7 +20,7 @@ from pushbot.representation import (
     rotate_vectors,
     to_crop_frame,
 )
-from pushbot.tuples import PushTuple
+from pushbot.model.tuples import PushTuple
 from sim_backend.geometry import perimeter_points, pusher_path, rasterize_polygon, transform_points
 from sim_backend.shapes import get_shape
 

@@ -27,11 +27,11 @@ class RecordingDriver(PusherDriver):
         self.received: list[tuple[ToolPose, float]] = []
         self.pose = ToolPose.pointing_down(0.3, 0.0, 0.25)
 
-    def connect(self) -> None: ...
-    def disconnect(self) -> None: ...
+    def _open(self) -> None: ...
+    def _close(self) -> None: ...
 
     @property
-    def is_connected(self) -> bool:
+    def _is_open(self) -> bool:
         return True
 
     @property

@@ -15,8 +15,8 @@ import pytest
 import yaml
 
 from pushbot.cli import main
-from pushbot.recording import read_summary
-from pushbot.session_log import SessionLog
+from pushbot.sessions.log import SessionLog
+from pushbot.sessions.recording import read_summary
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM = ROOT / "configs" / "sim.yaml"
@@ -118,7 +118,7 @@ def test_a_trial_from_a_session_reaches_its_target_and_is_reviewable(tmp_path, c
 def test_a_recording_reads_back_with_reruns_reader(tmp_path):
     from rerun.chunk import RrdReader
 
-    from pushbot.recording import Recorder
+    from pushbot.sessions.recording import Recorder
 
     recorder = Recorder(tmp_path / "r.rrd", "test")
     record = {"kind": "prior", "index": 0, "before_pose": [0.4, 0.0, 0.0],
@@ -153,9 +153,9 @@ def test_bad_session_input_is_one_line(tmp_path, capsys, args, message):
 
 
 def test_an_unreachable_target_is_refused_before_anything_moves(tmp_path, capsys):
-    from hardware.config import load_rig_config
     from hardware.errors import InvalidInputError
-    from pushbot.sessions import target_from_spec
+    from pushbot.rig.build import load_rig_config
+    from pushbot.sessions.targets import target_from_spec
 
     for target, message in (("0.9,0.0", "outside the workspace"), ("north", "X,Y")):
         args = ["trial", "--config", str(SIM), "--priors", str(tmp_path / "p"), "--target", target]
@@ -174,10 +174,10 @@ def test_an_unreachable_target_is_refused_before_anything_moves(tmp_path, capsys
 
 @pytest.mark.slow
 def test_a_trial_stopped_before_its_first_push_resumes_to_the_same_target(tmp_path):
-    from pushbot.affordance import AffordancePredictor
-    from pushbot.planning_trial import RigTable
-    from pushbot.rig import build_rig
-    from pushbot.sessions import trial_session
+    from pushbot.model.affordance import AffordancePredictor
+    from pushbot.planning.rig_table import RigTable
+    from pushbot.rig.build import build_rig
+    from pushbot.sessions.runners import trial_session
 
     priors = tmp_path / "priors"
     assert (
@@ -228,9 +228,9 @@ def test_a_log_cut_short_keeps_every_whole_record_and_refuses_corruption(tmp_pat
 def test_a_new_process_that_looked_first_still_continues_the_sessions_frame(tmp_path):
     """A restarted `serve` looks at the table before anything else; resuming the session must
     still restore its tracking frame and, in the stand-in, where the object was."""
-    from pushbot.planning_trial import RigTable
-    from pushbot.rig import build_rig
-    from pushbot.sessions import collect_priors_session, look
+    from pushbot.planning.rig_table import RigTable
+    from pushbot.rig.build import build_rig
+    from pushbot.sessions.runners import collect_priors_session, look
 
     out = tmp_path / "priors"
     calls = iter([True, True, False])

@@ -11,7 +11,8 @@ import pytest
 import shapely
 from shapely.geometry import Polygon
 
-from hardware.errors import InvalidInputError, InvalidPolygonError
+from hardware.errors import InvalidInputError
+from sim_backend.errors import InvalidPolygonError
 from sim_backend.geometry import (
     convex_split,
     is_convex,

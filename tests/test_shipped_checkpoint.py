@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from pushbot.affordance import AffordancePredictor, representative_actions
-from pushbot.bench_affordance import simulated_priors
-from pushbot.checkpoint import load_checkpoint, shipped_checkpoint
-from sim_backend.simpush import METRES_PER_PIXEL
+from hardware.topdown import METRES_PER_PIXEL
+from pushbot.bench.affordance import simulated_priors
+from pushbot.model.affordance import AffordancePredictor, representative_actions
+from pushbot.model.checkpoint import load_checkpoint, shipped_checkpoint
 
 
 def test_the_shipped_checkpoint_is_small_and_loads_on_cpu() -> None:

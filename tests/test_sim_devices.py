@@ -11,15 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hardware.config import (
-    CameraFaults,
-    HomeConfig,
-    PoseConfig,
-    PusherFaults,
-    SceneConfig,
-    SimCameraConfig,
-    SimPusherConfig,
-)
+from hardware.config import HomeConfig, PoseConfig
 from hardware.errors import (
     CameraTimeoutError,
     EmergencyStopError,
@@ -28,6 +20,13 @@ from hardware.errors import (
     PusherError,
 )
 from hardware.types import PushCommand, ToolPose
+from sim_backend.config import (
+    CameraFaults,
+    PusherFaults,
+    SceneConfig,
+    SimCameraConfig,
+    SimPusherConfig,
+)
 from sim_backend.shapes import get_shape
 from sim_backend.sim_arm import SimArmPusher
 from sim_backend.sim_camera import SimDepthCamera
@@ -218,7 +217,7 @@ def test_realtime_pacing_follows_the_wall_clock(scene):
 
 
 def test_the_simulated_arm_reaches_the_whole_shipped_workspace():
-    from hardware.config import load_rig_config
+    from hardware.config import load_rig_config  # the sim types: registered by sim_backend.config
 
     config = load_rig_config(Path(__file__).resolve().parents[1] / "configs" / "sim.yaml")
     world = SimScene(config.scene)

@@ -14,16 +14,11 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from hardware.topdown import MASK_SIZE
 from sim_backend.properties import CONFIGURATIONS_PER_SHAPE, draw_configurations
 from sim_backend.shapes import get_shape
-from sim_backend.simpush import (
-    COLUMNS,
-    MASK_SIZE,
-    GenerationPlan,
-    dataset_info,
-    generate,
-    unpack_mask,
-)
+from sim_backend.shards import dataset_info, unpack_mask
+from sim_backend.simpush import COLUMNS, GenerationPlan, generate
 
 SHAPE = "rect_8x5"
 
@@ -132,17 +127,12 @@ def test_killed_run_resumes_without_loss_or_duplicates(sample, tmp_path):
         stderr=subprocess.DEVNULL,
     )
     deadline = time.time() + 120
-    while time.time() < deadline and not list(out.glob("shards/*/*.parquet")):
+    while time.time() < deadline and not list(out.glob("shards/*/[!.]*.parquet")):
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    done = list(out.glob("shards/*/*.parquet"))
+    done = list(out.glob("shards/*/[!.]*.parquet"))
     assert len(done) == 1, "the kill should land between the first and the second shard"
-    assert not [
-        f
-        for f in out.rglob("*")
-        if f.name.endswith(".tmp") and f.stat().st_size > 0 and f.suffix == ".parquet"
-    ]
     r = cli(*args)
     assert r.returncode == 0, r.stderr
     a, b = read_all(sample), read_all(out)

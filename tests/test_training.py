@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 import torch
 
-from pushbot.checkpoint import load_checkpoint, read_payload
 from pushbot.cli import main
-from pushbot.training import to_torch
-from pushbot.tuples import collate, read_shard, select_shards, shard_tuples
+from pushbot.model.checkpoint import load_checkpoint, read_payload
+from pushbot.model.training import to_torch
+from pushbot.model.tuples import collate, read_shard, select_shards, shard_tuples
 
 TRAIN = ["--model", "anp", "--batch-size", "4", "--tuples-per-config", "8", "--max-steps", "2",
          "--crop-px", "32", "--no-progress"]  # fmt: skip
@@ -82,7 +82,7 @@ def test_bad_checkpoints_are_refused_with_one_line(
 
 
 def test_a_truncated_checkpoint_is_refused(tiny_checkpoint: Path, tmp_path: Path) -> None:
-    from hardware.errors import CheckpointError
+    from pushbot.errors import CheckpointError
 
     cut = tmp_path / "cut.pt"
     cut.write_bytes(tiny_checkpoint.read_bytes()[:5000])
@@ -139,7 +139,7 @@ def test_two_ddp_processes_take_the_same_steps_as_one(tiny_dataset: Path, tmp_pa
 
 
 def test_a_time_budget_ends_training_with_a_checkpoint(tiny_dataset: Path, tmp_path: Path) -> None:
-    from pushbot.training import TrainConfig, train
+    from pushbot.model.training import TrainConfig, train
 
     out = tmp_path / "budget.pt"
     summary = train(TrainConfig(data=tiny_dataset, model="feature", out=out, epochs=5,
@@ -153,7 +153,7 @@ def test_a_time_budget_ends_training_with_a_checkpoint(tiny_dataset: Path, tmp_p
 
 def test_curves_accept_rows_from_an_older_run(tmp_path: Path) -> None:
     """A resumed run may add columns the first rows lack; the CSV keeps all of them."""
-    from pushbot.training import write_curves
+    from pushbot.model.training import write_curves
 
     base = {"train_loss": 1.0, "val_loss": 1.1, "val_translation_mm": 9.0, "val_rotation_deg": 8.0}
     rows = [{"epoch": 1, **base}, {"epoch": 2, "complete": 1, **base}]

@@ -7,16 +7,17 @@ from __future__ import annotations
 
 import json
 import shutil
-import socket
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from support import free_port, wait_for
 
-from pushbot.operator import Operator
-from pushbot.rig import build_rig
-from pushbot.web_ui import WebUI, make_server, operator_url
+from pushbot.rig.build import build_rig
+from pushbot.sessions.operator import Operator, OperatorState
+from pushbot.ui.app import WebUI
+from pushbot.ui.server import make_server, operator_url
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
@@ -26,21 +27,6 @@ ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
 TOKEN = "t0ken-for-tests"
 
 pytestmark = pytest.mark.slow
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_for(condition, timeout: float = 60.0, what: str = "", log=None) -> None:
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        if condition():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}" + (f"; log: {log()}" if log else ""))
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +68,7 @@ def click(page, name: str) -> None:
 
 
 def log_text(ui: WebUI) -> str:
-    return "\n".join(ui.lines)
+    return "\n".join(ui.panel.lines)
 
 
 def test_the_operator_ui_drives_the_stand_in_from_the_browser(served, browser, tmp_path):
@@ -94,7 +80,7 @@ def test_the_operator_ui_drives_the_stand_in_from_the_browser(served, browser, t
     for control in ("Collect priors", "Plan", "Look again", "Clear e-stop"):
         click(viewer, control)
         wait_for(lambda: "no operator token" in log_text(ui), 10, "the refusal")
-        ui.lines.clear()
+        ui.panel.lines.clear()
     time.sleep(1.0)
     assert not operator.busy and np.allclose(rig.scene.object_pose(), start, atol=1e-6)
     click(viewer, "EMERGENCY STOP")
@@ -121,8 +107,8 @@ def test_the_operator_ui_drives_the_stand_in_from_the_browser(served, browser, t
     wait_for(lambda: operator.target is not None, 10, "a target from the click")
     operator.set_target(np.array([moved[0] + 0.06, moved[1]]))  # a short, sure trial
     click(page, "Plan")
-    wait_for(lambda: operator.state == "waiting for step / run", 60, "the first planned push")
-    assert ui.next_push.points.shape == (1, 2, 3) and len(ui.heatmap.points) == 500
+    wait_for(lambda: operator.state is OperatorState.WAITING, 60, "the first planned push")
+    assert ui.scene.next_push.points.shape == (1, 2, 3) and len(ui.scene.heatmap.points) == 500
     click(page, "Step")
     wait_for(lambda: operator.trial is not None and operator.trial.steps == 1, 60, "one push")
     time.sleep(0.5)

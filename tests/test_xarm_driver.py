@@ -15,6 +15,7 @@ from hardware.errors import (
     EmergencyStopError,
     InvalidInputError,
     MotionStoppedError,
+    NotConnectedError,
     PusherError,
 )
 from hardware.safety import SafetyLimits
@@ -189,6 +190,26 @@ def test_timeouts_and_connection_failures_are_errors(monkeypatch):
         XArmPusher(CONFIG, LIMITS).connect()
     assert err.value.code == 22
     assert fake_xarm.FakeXArmAPI.instances[-1].names()[-1] == "disconnect"
+
+
+def test_an_arm_not_connected_raises_not_connected_like_every_driver(monkeypatch):
+    fake_xarm.install(monkeypatch)
+    arm = XArmPusher(CONFIG, LIMITS)
+    calls = (arm.tool_pose, arm.clear_error, arm.home,
+             lambda: arm.move_to(ToolPose.pointing_down(0.4, 0.0, 0.1), 0.02))  # fmt: skip
+    for call in calls:
+        with pytest.raises(NotConnectedError, match="xarm is not connected") as err:
+            call()
+        assert not isinstance(err.value, PusherError)
+    with arm:  # the context manager connects and disconnects
+        sdk = fake_xarm.FakeXArmAPI.instances[-1]
+        assert arm.is_connected and arm.tool_pose().x == pytest.approx(0.2015)
+        arm.connect()  # connecting an open arm does nothing
+    assert len(fake_xarm.FakeXArmAPI.instances) == 1 and sdk.names().count("disconnect") == 1
+    arm.disconnect()  # nor does disconnecting a closed one
+    assert sdk.names().count("disconnect") == 1
+    with pytest.raises(NotConnectedError):
+        arm.tool_pose()
 
 
 def test_missing_sdk_names_the_extra(monkeypatch):

@@ -1,0 +1,94 @@
+"""Writing a file whole or not at all: the one atomic-write helper every layer uses.
+
+The data goes to a temporary file beside the target, which is then renamed onto it, so a reader
+(or a crash) never sees half a file. The file gets the mode an ordinary `open(path, "w")` would
+give it (0644 under umask 022), not `mkstemp`'s 0600. With `durable=True` the file and its
+directory are fsync'ed, for files whose loss loses data (session records, shards, checkpoints).
+The temporary file is removed on any failure, including an interrupt.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+
+def current_umask() -> int:
+    """The process's umask, read without changing it where the OS allows (Linux)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: swap and restore (not thread-safe, but rare)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write(
+    path: str | os.PathLike[str], write: Callable[[str], Any], *, durable: bool = False
+) -> Path:
+    """Call `write(tmp)` on a temporary path beside `path` (same suffix, so writers that infer the
+    format from it work), then rename it onto `path`. The parent directory must exist. `write`
+    returning False (as `cv2.imwrite` does on failure) counts as a failure. Returns `path`."""
+    path = Path(path)
+    # A hidden name with the target's suffix, and none where the target has none (so the random
+    # part never reads as one); the stem is cut so that a long name stays within NAME_MAX.
+    if path.suffix:
+        prefix = f".{path.stem[:64]}."
+    else:
+        prefix = f".{path.name[:64].replace('.', '_')}-"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=prefix, suffix=path.suffix)
+    try:
+        os.close(fd)
+        if write(tmp) is False:
+            raise OSError(f"{path}: could not be written")
+        os.chmod(tmp, 0o666 & ~current_umask())
+        if durable:
+            with open(tmp, "rb") as handle:
+                os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    if durable:
+        _fsync_directory(path.parent)
+    return path
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, durable: bool = False) -> Path:
+    """`data` as the whole content of `path` (see `atomic_write`)."""
+    return atomic_write(path, lambda tmp: Path(tmp).write_bytes(data), durable=durable)
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str, *, durable: bool = False) -> Path:
+    """`text` (UTF-8) as the whole content of `path` (see `atomic_write`)."""
+    return atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"),
+                        durable=durable)  # fmt: skip
+
+
+def atomic_write_json(
+    path: str | os.PathLike[str], document: Any, *, durable: bool = False
+) -> Path:
+    """`document` as indented JSON (see `atomic_write`)."""
+    return atomic_write_text(path, json.dumps(document, indent=2), durable=durable)
+
+
+def _fsync_directory(directory: Path) -> None:
+    """Make a rename in `directory` survive a power loss (where the OS supports it)."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)

@@ -1,0 +1,70 @@
+"""The `pushbot` command line: one module per command group, each of which only parses its
+arguments, calls the library and prints. Every user mistake is one line on stderr and exit code 2;
+a device fault mid-session is exit code 3.
+
+May import every `pushbot` package; nothing imports it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+
+from hardware.errors import PushbotError
+from pushbot.cli.common import EXIT_FAULT, EXIT_USAGE, Formatter, Parser
+from pushbot.errors import SessionFault
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The whole command tree (torch, pybullet and viser load only when a command runs)."""
+    from pushbot.cli import (
+        bench,
+        calibrate,
+        dataset,
+        evaluate,
+        hw,
+        operator,
+        perceive,
+        sessions,
+        sim,
+        train,
+    )
+
+    top = Parser(
+        prog="pushbot",
+        description="Few-shot planar pushing of unknown objects: simulator, dataset, tools.",
+        epilog="examples:\n  pushbot demo                 the whole method, live in the browser\n"
+        "  pushbot demo --headless --json runs/demo.json\n"
+        "  pushbot sim push --shape rect_10x8 --contact 0.1 --direction 20 --json",
+        formatter_class=Formatter,
+    )
+    groups = top.add_subparsers(dest="group", required=True, metavar="COMMAND")
+    for module in (sim, dataset, bench, train, evaluate, hw, calibrate, perceive, sessions,
+                   operator):  # fmt: skip
+        module.register(groups)
+    return top
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    run: Callable[[argparse.Namespace], int] = args.run
+    try:
+        return run(args)
+    except SessionFault as err:
+        print(f"pushbot: fault: {err}", file=sys.stderr)
+        return EXIT_FAULT
+    except PushbotError as err:
+        print(f"pushbot: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as err:  # a path that cannot be written or read: one line, not a traceback
+        where = f": {err.filename}" if err.filename else ""
+        print(f"pushbot: error: {err.strerror or err}{where}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("pushbot: interrupted; re-run the same command to continue", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

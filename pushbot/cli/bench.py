@@ -1,0 +1,136 @@
+"""`pushbot bench sim | affordance | perception | planner`: speed, measured in this process."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from hardware.errors import InvalidInputError
+from pushbot.cli.common import Formatter, Subparsers, add_group, check_positive
+
+
+def register(groups: Subparsers) -> None:
+    cmds = add_group(groups, "bench", "speed benchmarks")
+    sim = cmds.add_parser(
+        "sim",
+        help="simulator pushes/s/core, vs a naive 6 mm/s 240 Hz setup, and fidelity",
+        formatter_class=Formatter,
+        epilog="example:\n  pushbot bench sim --json",
+    )
+    sim.add_argument(
+        "--pushes", type=int, default=20, help="pushes on each of the 4 bench shapes (default 20)"
+    )
+    sim.add_argument("--json", action="store_true")
+    sim.set_defaults(run=_sim)
+
+    aff = cmds.add_parser(
+        "affordance",
+        help="time one push-affordance map (500 actions from 12 priors)",
+        formatter_class=Formatter,
+        epilog="example:\n  pushbot bench affordance --json",
+    )
+    aff.add_argument("--checkpoint", type=Path, help="default: the shipped checkpoint")
+    aff.add_argument("--repeats", type=int, default=20)
+    aff.add_argument("--json", action="store_true")
+    aff.set_defaults(run=_affordance)
+
+    perception = cmds.add_parser(
+        "perception",
+        help="time one 640x480 frame to mask and pose, vs a plain open3d pipeline",
+        formatter_class=Formatter,
+        description="Runs the perception pipeline on the real overhead depth frames shipped in "
+        "tests/data/real (or a simulated frame when absent) and, in the same process, a plain "
+        "open3d pipeline (create_from_depth_image, segment_plane, crop).",
+        epilog="example:\n  pushbot bench perception --json",
+    )
+    perception.add_argument("--repeats", type=int, default=50)
+    perception.add_argument("--json", action="store_true")
+    perception.set_defaults(run=_perception)
+
+    planner = cmds.add_parser(
+        "planner",
+        help="time one planning decision (everything but the one-time affordance map)",
+        formatter_class=Formatter,
+        epilog="example:\n  pushbot bench planner --json",
+    )
+    planner.add_argument("--repeats", type=int, default=200)
+    planner.add_argument("--json", action="store_true")
+    planner.set_defaults(run=_planner)
+
+
+def _sim(args: argparse.Namespace) -> int:
+    from pushbot.bench.sim import run_bench
+
+    if args.pushes < 4:
+        raise InvalidInputError("--pushes must be at least 4")
+    result = run_bench(pushes=args.pushes)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"pushes/s/core (dataset settings)   {result['pushes_per_s_per_core']:.1f}")
+    print(f"pushes/s/core (naive 6 mm/s 240 Hz) {result['naive_pushes_per_s_per_core']:.1f}")
+    print(f"speed-up                           {result['speedup']:.2f}x")
+    print(f"full dataset on this machine       {result['full_dataset_hours_this_machine']:.1f} h")
+    print(
+        f"vs reference: max {result['vs_reference_max_translation_mm']:.2f} mm, "
+        f"{result['vs_reference_max_rotation_deg']:.2f}°"
+    )
+    for label, key in (("yaw spread", "yaw_spread"), ("  raw pybullet", "yaw_spread_pybullet_raw")):
+        ys = result[key]
+        print(
+            f"{label}: dx {ys['dx_mm']:.2f} mm, dy {ys['dy_mm']:.2f} mm, dθ {ys['dtheta_deg']:.2f}°"
+        )
+    ls = result["limit_surface"]
+    print(
+        f"vs limit-surface model: {ls['mean_translation_error_mm']:.2f} mm, "
+        f"{ls['mean_rotation_error_deg']:.2f}° mean error"
+    )
+    return 0
+
+
+def _affordance(args: argparse.Namespace) -> int:
+    from pushbot.bench.affordance import run_bench
+
+    check_positive(args.repeats, "--repeats")
+    result = run_bench(args.checkpoint, repeats=args.repeats)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"model {result['model']}, {result['actions']} actions from {result['priors']} priors")
+    print(f"one map (batched)    {result['ms_per_map']:.1f} ms (target {result['target_ms']:.0f})")
+    print(f"one at a time        {result['ms_per_map_one_at_a_time']:.0f} ms "
+          f"({result['speedup_batched']:.1f}x slower)")  # fmt: skip
+    return 0
+
+
+def _perception(args: argparse.Namespace) -> int:
+    from pushbot.bench.perception import run_bench
+
+    if args.repeats < 3:
+        raise InvalidInputError("--repeats must be at least 3")
+    result = run_bench(args.repeats)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"pushbot perception      {result['ms_per_frame']:.1f} ms/frame ({result['frame']})")
+    print(f"  with the plane given  {result['ms_per_frame_plane_known']:.1f} ms/frame")
+    print(f"plain open3d pipeline   {result['open3d_baseline_ms_per_frame']:.1f} ms/frame")
+    print(f"ratio                   {result['speedup_vs_open3d']:.2f}x")
+    return 0
+
+
+def _planner(args: argparse.Namespace) -> int:
+    from pushbot.bench.planner import run_bench
+
+    if args.repeats < 10:
+        raise InvalidInputError("--repeats must be at least 10")
+    result = run_bench(args.repeats)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(f"one planning decision  {result['ms_per_decision']:.3f} ms (target <= 20 ms)")
+        print(f"the affordance map     {result['ms_map_once']:.1f} ms, once per object "
+              f"({result['representative_actions']} actions, "
+              f"{result['efficient_actions']} efficient)")  # fmt: skip
+    return 0

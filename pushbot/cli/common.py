@@ -1,0 +1,62 @@
+"""What every command module shares: the help formatter, the one-line-error parser, argument
+checks, and writing a report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from hardware.errors import InvalidInputError
+from hardware.files import atomic_write_text
+
+#: A user mistake: one line on stderr.
+EXIT_USAGE = 2
+#: A device fault stopped a session (its records are kept; --resume continues).
+EXIT_FAULT = 3
+
+#: argparse's sub-command group (its class is private).
+Subparsers = Any
+
+
+class Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """Examples keep their line breaks; defaults are shown."""
+
+
+class Parser(argparse.ArgumentParser):
+    """Usage mistakes in one line (argparse prints the whole usage first), exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def add_group(groups: Subparsers, name: str, help: str, **kwargs: Any) -> Subparsers:
+    """A command group (`pushbot NAME COMMAND`); its sub-command set."""
+    group = groups.add_parser(name, help=help, formatter_class=Formatter, **kwargs)
+    return group.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+
+def check_seed(seed: int) -> None:
+    if not 0 <= seed < 2**32:
+        raise InvalidInputError("--seed must be within 0..2^32-1")
+
+
+def check_pushes(pushes: int, flag: str = "--pushes") -> None:
+    if not 1 <= pushes <= 100:
+        raise InvalidInputError(f"{flag} must be within 1..100")
+
+
+def check_positive(value: int | float | None, flag: str) -> None:
+    if value is not None and value <= 0:
+        raise InvalidInputError(f"{flag} must be positive, got {value}")
+
+
+def write_report(path: Path, text: str) -> None:
+    """A report file (JSON, Markdown) written whole; its folder made if missing."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, text)
+
+
+def write_json(path: Path, document: Any) -> None:
+    write_report(path, json.dumps(document, indent=2))

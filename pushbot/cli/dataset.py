@@ -1,0 +1,87 @@
+"""`pushbot dataset generate | info`: SimPush shards and what a dataset holds."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from hardware.errors import InvalidInputError
+from pushbot.cli.common import Formatter, Subparsers, add_group
+
+
+def register(groups: Subparsers) -> None:
+    cmds = add_group(groups, "dataset", "SimPush dataset generation and inspection")
+    gen = cmds.add_parser(
+        "generate",
+        help="generate (or finish) a SimPush dataset",
+        formatter_class=Formatter,
+        description="Algorithm 1 for every (shape, configuration): one Parquet shard each. "
+        "Re-running with the same arguments completes the missing shards only.",
+        epilog="example:\n  pushbot dataset generate --out data/simpush --shapes train "
+        "--configs 4 --workers 2",
+    )
+    gen.add_argument("--out", type=Path, required=True, help="dataset directory")
+    gen.add_argument(
+        "--shapes",
+        default=None,
+        help="all | train | test | planning | NAME,NAME,... (default: all, or only "
+        "the --polygon objects when given)",
+    )
+    gen.add_argument(
+        "--polygon", type=Path, action="append", default=[], help="a user polygon file (repeatable)"
+    )
+    gen.add_argument("--configs", type=int, default=200, help="first N of each shape's 200")
+    gen.add_argument("--workers", type=int, default=1, help="parallel worker processes")
+    gen.add_argument("--backend", choices=("local", "ray"), default="local")
+    gen.add_argument("--seed", type=int, default=0)
+    gen.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    gen.set_defaults(run=_generate)
+
+    info = cmds.add_parser(
+        "info",
+        help="summarise a dataset",
+        formatter_class=Formatter,
+        epilog="example:\n  pushbot dataset info data/simpush --json",
+    )
+    info.add_argument("directory", type=Path)
+    info.add_argument("--json", action="store_true")
+    info.set_defaults(run=_info)
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from sim_backend.shapes import shapes_with_polygons
+    from sim_backend.simpush import GenerationPlan, generate
+
+    shapes = shapes_with_polygons(args.shapes, args.polygon, "all")
+    names = [s.name for s in shapes]
+    if len(set(names)) != len(names):
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        raise InvalidInputError(f"shape names must be unique; repeated: {repeated}")
+    plan = GenerationPlan(out=args.out, shapes=shapes, configs=args.configs, seed=args.seed)
+    manifest = generate(
+        plan, workers=args.workers, backend=args.backend, progress=not args.no_progress
+    )
+    pushes = sum(s["pushes"] for s in manifest["shards"].values())
+    print(f"{args.out}: {len(manifest['shards'])} shards, {pushes} pushes")
+    return 0
+
+
+def _info(args: argparse.Namespace) -> int:
+    from sim_backend.shards import dataset_info
+
+    info = dataset_info(args.directory)
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(f"dataset          {info['directory']}")
+    print(f"pushes           {info['pushes']}")
+    print(
+        f"shapes           {info['shapes']} ({', '.join(info['shape_names'][:8])}"
+        f"{', ...' if info['shapes'] > 8 else ''})"
+    )
+    print(f"configurations   {info['configurations']}")
+    print(f"mean |transl.|   {info['mean_translation_mm']:.2f} mm")
+    print(f"mean |rotation|  {info['mean_rotation_deg']:.2f} deg")
+    print(f"disk size        {info['disk_bytes'] / 1e6:.2f} MB")
+    return 0

@@ -1,0 +1,176 @@
+"""`pushbot evaluate prediction | perception | planning`: accuracy, every model or planner on the
+same tuples or trials."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from hardware.errors import InvalidInputError
+from pushbot.cli.common import (
+    Formatter,
+    Subparsers,
+    add_group,
+    check_positive,
+    write_json,
+    write_report,
+)
+
+
+def register(groups: Subparsers) -> None:
+    from pushbot.model.catalogue import PLANNER_NAMES, REFERENCE_NAMES
+
+    cmds = add_group(groups, "evaluate", "accuracy evaluations")
+    pred = cmds.add_parser(
+        "prediction",
+        help="Table 3: prediction errors of models on the same tuples",
+        formatter_class=Formatter,
+        description="Translation (mm) and rotation (deg) errors over the 5th-95th percentile, "
+        "the dataset's mean |translation| and |rotation|, and the fraction of errors within "
+        "1 and 2 predicted std. Without --checkpoints, the shipped checkpoint. Shapes from "
+        "--polygon files count as test shapes.",
+        epilog="example:\n  pushbot evaluate prediction --data data/simpush --models "
+        "knn,prior_mean --split test --json report.json --markdown report.md",
+    )
+    pred.add_argument("--data", type=Path, required=True)
+    pred.add_argument("--checkpoints", type=Path, nargs="+", help="checkpoint files")
+    pred.add_argument("--models", default="knn,prior_mean",
+                      help=f"reference models, comma-separated ({', '.join(REFERENCE_NAMES)}); "
+                      "'none' for none")  # fmt: skip
+    pred.add_argument("--split", choices=("train", "test", "all"), default="test")
+    pred.add_argument("--tuples-per-config", type=int, default=50)
+    pred.add_argument("--seed", type=int, default=0)
+    pred.add_argument("--json", type=Path, help="write the report as JSON here")
+    pred.add_argument("--markdown", type=Path, help="write the table as Markdown here")
+    pred.add_argument("--no-progress", action="store_true")
+    pred.set_defaults(run=_prediction)
+
+    perception = cmds.add_parser(
+        "perception",
+        help="calibration and mask accuracy on the real recordings",
+        formatter_class=Formatter,
+        description="Intrinsics from the 25 real chessboard images against OpenCV's reference "
+        "calibration of them, and image-space masks of the 5 real overhead depth frames against "
+        "the source's masks (IoU); both sets ship in tests/data/real.",
+        epilog="example:\n  pushbot evaluate perception --json",
+    )
+    perception.add_argument(
+        "--data", type=Path, help="the real recordings (default: tests/data/real)"
+    )
+    perception.add_argument("--json", action="store_true")
+    perception.set_defaults(run=_perception)
+
+    plan = cmds.add_parser(
+        "planning",
+        help="Table 7: push objects to targets 300 mm away, every planner on the same trials",
+        formatter_class=Formatter,
+        description="The protocol of §5.5.1 in the pybullet stand-in: objects x property "
+        "configurations x target directions; 12 prior pushes, then up to --max-steps pushes to "
+        "a target --distance away. Planners: proposed (Eq. 6), baseline (its first term), "
+        "oracle (the proposed cost on the simulator's true outcomes), proposed_update (adds "
+        f"each executed push to the priors). Known: {', '.join(PLANNER_NAMES)}.",
+        epilog="example:\n  pushbot evaluate planning --objects test --configs 2 --targets 2 "
+        "--workers 2 --update-priors --json runs/planning.json --markdown runs/planning.md "
+        "--plot runs/fig15.png",
+    )
+    plan.add_argument("--planners", default="proposed,baseline,oracle")
+    plan.add_argument("--update-priors", action="store_true",
+                      help="also run proposed_update: the proposed planner adding every executed "
+                      "push to its priors and refreshing the map")  # fmt: skip
+    plan.add_argument("--objects", help="planning (the paper's 10), test, all, or NAME,NAME,... "
+                      "(default: planning)")  # fmt: skip
+    plan.add_argument("--polygon", type=Path, action="append", default=[],
+                      help="a polygon file's object (repeatable)")  # fmt: skip
+    plan.add_argument("--configs", type=int, default=2, help="property configurations per object")
+    plan.add_argument("--targets", type=int, default=2, help="target directions per configuration")
+    plan.add_argument("--distance", type=float, default=0.3, help="m from the object to its target")
+    plan.add_argument("--max-steps", type=int, default=14)
+    plan.add_argument("--threshold", type=float, default=0.03, help="success radius, m")
+    plan.add_argument("--checkpoint", type=Path, help="default: the shipped checkpoint")
+    plan.add_argument("--workers", type=int, default=1)
+    plan.add_argument("--seed", type=int, default=0)
+    plan.add_argument("--json", type=Path, dest="json_out", help="write the report here")
+    plan.add_argument("--markdown", type=Path, help="write Table 7 here")
+    plan.add_argument("--plot", type=Path, help="write the accumulated-movement box plots here")
+    plan.set_defaults(run=_planning)
+
+
+def _prediction(args: argparse.Namespace) -> int:
+    from pushbot.eval.prediction import evaluate_prediction, markdown_table
+
+    refs = [] if args.models.strip() == "none" else [m for m in args.models.split(",") if m]
+    check_positive(args.tuples_per_config, "--tuples-per-config")
+    report = evaluate_prediction(
+        args.data, args.checkpoints or [None], refs, args.split, args.tuples_per_config,
+        args.seed, progress=not args.no_progress,
+    )  # fmt: skip
+    table = markdown_table(report)
+    if args.json:
+        write_report(args.json, json.dumps(report, indent=2) + "\n")
+    if args.markdown:
+        write_report(args.markdown, table)
+    print(table, end="")
+    return 0
+
+
+def _perception(args: argparse.Namespace) -> int:
+    from pushbot.eval.perception import DEFAULT_DATA, evaluate_perception
+
+    result = evaluate_perception(args.data or DEFAULT_DATA)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    intr, masks = result["intrinsics"], result["masks"]
+    errors = ", ".join(f"{k} {v:.3f}%" for k, v in intr["error_percent"].items())
+    print(f"intrinsics ({intr['used']}/{intr['images']} images): RMS {intr['rms_px']:.3f} px; "
+          f"vs reference: {errors} (target < 0.5%, RMS < 0.3 px)")  # fmt: skip
+    frames = ", ".join(f"{f['frame']}: {f['iou']:.3f}" for f in masks["frames"])
+    print(f"image-mask IoU: {frames}; mean {masks['mean_iou']:.3f} (target >= 0.85), min "
+          f"{masks['min_iou']:.3f} (target >= 0.7)")  # fmt: skip
+    return 0
+
+
+def _planning(args: argparse.Namespace) -> int:
+    from pushbot.eval.planning import (
+        Protocol,
+        evaluate_planning,
+        markdown_table,
+        movement_plot,
+        with_config,
+    )
+    from sim_backend.shapes import shapes_with_polygons
+
+    counts = {"--configs": args.configs, "--targets": args.targets,
+              "--max-steps": args.max_steps, "--workers": args.workers}  # fmt: skip
+    for name, value in counts.items():
+        if value < 1:
+            raise InvalidInputError(f"{name} must be at least 1")
+    if not (0.05 <= args.distance <= 1.0 and 0.005 <= args.threshold < args.distance):
+        raise InvalidInputError(
+            "needs 0.05 <= --distance <= 1 m and 5 mm <= --threshold < distance"
+        )
+    shapes = shapes_with_polygons(args.objects, args.polygon, "planning")
+    planners = tuple(p for p in args.planners.split(",") if p)
+    if args.update_priors and "proposed_update" not in planners:
+        planners += ("proposed_update",)
+    protocol = with_config(
+        Protocol(tuple(shapes), planners, args.configs, args.targets, args.distance, args.seed,
+                 args.checkpoint),  # fmt: skip
+        max_steps=args.max_steps,
+        threshold_m=args.threshold,
+    )
+    if args.checkpoint is not None:
+        from pushbot.model.checkpoint import load_checkpoint
+
+        load_checkpoint(args.checkpoint)  # refuse a bad file before any trial runs
+    report = evaluate_planning(protocol, workers=args.workers, progress=True)
+    if args.json_out:
+        write_json(args.json_out, report)
+    if args.markdown:
+        write_report(args.markdown, markdown_table(report))
+    if args.plot:
+        args.plot.parent.mkdir(parents=True, exist_ok=True)
+        movement_plot(report, args.plot)
+    print(markdown_table(report), end="")
+    return 0

@@ -1,0 +1,91 @@
+"""`pushbot serve | demo`: the operator's web UI on a rig, and the whole method on the stand-ins."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from pushbot.cli.common import Formatter, Subparsers, check_pushes, check_seed
+
+
+def register(groups: Subparsers) -> None:
+    serve = groups.add_parser(
+        "serve",
+        help="the live operator web UI on a rig (viser)",
+        formatter_class=Formatter,
+        description="Connect to the rig and serve the operator UI: the table, live point cloud, "
+        "object outline and pose, pusher, target (click the table or drag it), the "
+        "push-affordance heatmap, efficient actions, the next push and the pushes so far; "
+        "collect priors, plan, step, run, pause, model choice and an always-visible emergency "
+        "stop. Sessions and one .rrd recording go to --out. Binds 127.0.0.1 unless --host says "
+        "otherwise; elsewhere an operator token is required for anything that moves the robot.",
+        epilog="examples:\n  pushbot serve --config configs/sim.yaml\n"
+        "  pushbot serve --config configs/lab.yaml --host 0.0.0.0 --port 8080 --token s3cret",
+    )
+    serve.add_argument("--config", type=Path, required=True, help="rig YAML (configs/*.yaml)")
+    serve.add_argument("--host", default="127.0.0.1")
+    serve.add_argument("--port", type=int, default=8080)
+    serve.add_argument("--token", help="operator token (required off 127.0.0.1)")
+    serve.add_argument("--out", type=Path, help="session directory (default runs/serve-TIME)")
+    serve.add_argument(
+        "--checkpoint",
+        type=Path,
+        action="append",
+        default=[],
+        help="another model to offer beside the shipped one (repeatable)",
+    )
+    serve.add_argument("--pushes", type=int, default=12, help="prior pushes per session")
+    serve.set_defaults(run=_serve)
+
+    demo = groups.add_parser(
+        "demo",
+        help="the whole method on the stand-ins: calibrate, 12 priors, push to a target 30 cm away",
+        formatter_class=Formatter,
+        description="No hardware, no downloads: a pybullet table with an unseen test object of "
+        "random properties, the simulated camera and arm, hand-eye calibration in the stand-in, "
+        "the shipped checkpoint, 12 prior pushes, then planning to a target 30 cm away - live in "
+        "the web UI (address printed first) and recorded to a .rrd (path printed last). "
+        "--headless runs the same without the UI and prints a table of the pushes.",
+        epilog="examples:\n  pushbot demo\n  pushbot demo --headless --seed 3 --json runs/demo.json"
+        "\n  pushbot demo --object cross_12 --target 0.45,0.12 --record runs/cross.rrd",
+    )
+    demo.add_argument("--headless", action="store_true", help="no web UI; a summary table")
+    demo.add_argument("--seed", type=int, default=0, help="object, properties, start, pushes")
+    demo.add_argument("--object", help="a shape of the library (default: a random test shape)")
+    demo.add_argument("--target", help="X,Y in the table frame, m (default: 30 cm away)")
+    demo.add_argument("--record", type=Path, help="the .rrd to write (default OUT/demo.rrd)")
+    demo.add_argument("--out", type=Path, help="the run directory (default runs/demo-SEED)")
+    demo.add_argument(
+        "--json", type=Path, dest="json_out", help="write success, pushes, final_error_m, recording"
+    )
+    demo.add_argument("--host", default="127.0.0.1")
+    demo.add_argument("--port", type=int, default=8080)
+    demo.add_argument("--token", help="operator token (required off 127.0.0.1)")
+    demo.add_argument(
+        "--exit", action="store_true", help="with the UI: stop serving when the demo is done"
+    )
+    demo.set_defaults(run=_demo)
+
+
+def _serve(args: argparse.Namespace) -> int:
+    from pushbot.ui.serve import serve
+    from pushbot.ui.server import check_host, check_port
+
+    token = check_host(args.host, args.token)
+    check_port(args.port)
+    check_pushes(args.pushes)
+    serve(args.config, args.host, args.port, token, args.out, args.checkpoint, args.pushes)
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from pushbot.demo import DemoRequest, check_demo, run_demo
+
+    check_seed(args.seed)
+    request = DemoRequest(headless=args.headless, seed=args.seed, object=args.object,
+                          target=args.target, record=args.record, out=args.out, host=args.host,
+                          port=args.port, token=args.token, exit_when_done=args.exit,
+                          json_out=args.json_out)  # fmt: skip
+    check_demo(request)
+    run_demo(request)
+    return 0

@@ -1,0 +1,60 @@
+"""`pushbot perceive`: one depth frame to the object's top-down mask, image mask and pose."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from pushbot.cli.common import Formatter, Subparsers
+
+
+def register(groups: Subparsers) -> None:
+    perceive = groups.add_parser(
+        "perceive",
+        help="one depth frame to the object's top-down mask, image mask and pose",
+        formatter_class=Formatter,
+        description="Depth -> point cloud -> table frame (RANSAC plane) -> workspace crop -> "
+        "points above the table -> 224x224 top-down mask at 3 mm/px (the simulator's) -> "
+        "object pose (x, y, θ) in the table frame. Writes mask_topdown.png, mask_image.png "
+        "(the depth image's size, 255 = object), object.json and, with --color, overlay.png.",
+        epilog="example:\n  pushbot perceive --depth frame.npy --color frame.png --K 525 525 "
+        "319.5 239.5 --camera-pose camera.tf --workspace 0.24 0.62 -0.3 0.3 --out out/",
+    )
+    perceive.add_argument("--depth", type=Path, required=True, help="(H, W) float metres, .npy")
+    perceive.add_argument("--color", type=Path, help="the registered colour image (for overlay)")
+    source = perceive.add_mutually_exclusive_group(required=True)
+    source.add_argument("--intrinsics", type=Path, help="intrinsics calibration YAML")
+    source.add_argument("--K", type=float, nargs=4, metavar=("FX", "FY", "CX", "CY"),
+                        help="pinhole intrinsics in pixels, no distortion")  # fmt: skip
+    perceive.add_argument("--camera-pose", type=Path, required=True,
+                          help="T_world_camera: YAML, 4 rows of 4 numbers or a .tf")  # fmt: skip
+    perceive.add_argument("--workspace", type=float, nargs=4,
+                          metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+                          help="table-frame box to look in, m (default: 0.6 m square under the "
+                          "camera)")  # fmt: skip
+    perceive.add_argument("--min-height", type=float, default=0.0025,
+                          help="points this far above the table are the object's, m")  # fmt: skip
+    perceive.add_argument("--previous", type=Path,
+                          help="the previous frame's --out directory (continuous θ)")  # fmt: skip
+    perceive.add_argument("--out", type=Path, required=True, help="directory to write into")
+    perceive.add_argument("--json", action="store_true", help="print object.json")
+    perceive.set_defaults(run=_perceive)
+
+
+
+def _perceive(args: argparse.Namespace) -> int:
+    from pushbot.rig.perceive import perceive_files
+
+    summary, area_m2 = perceive_files(
+        args.depth, args.camera_pose, args.out, args.intrinsics, args.K, args.color,
+        args.workspace, args.min_height, args.previous,
+    )  # fmt: skip
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        pose = summary["pose"]
+        print(f"object at x {pose['x_m']:.4f} m, y {pose['y_m']:.4f} m, θ {pose['theta_deg']:.1f}° "
+              f"(table frame); area {area_m2 * 1e4:.1f} cm²; table at world z "
+              f"{summary['table_height_m']:.3f} m; wrote {args.out}/")  # fmt: skip
+    return 0

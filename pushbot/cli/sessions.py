@@ -1,0 +1,140 @@
+"""`pushbot collect-priors | trial | review`: recorded sessions on a rig and their recordings."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from hardware.errors import InvalidInputError
+from pushbot.cli.common import Formatter, Subparsers, check_pushes, check_seed, write_json
+
+
+def register(groups: Subparsers) -> None:
+    collect = groups.add_parser(
+        "collect-priors",
+        help="a recorded prior-push session on a rig (resumable)",
+        formatter_class=Formatter,
+        description="Perceive the object and make N prior pushes (random contour points, "
+        "U(-60°, 60°) from the normal, 3 cm), through the safety layer. Every push is recorded "
+        "as it happens (frames, masks, action, measured outcome) in DIR, with a rerun recording "
+        "DIR/recording.rrd. A killed or faulted session continues with --resume, losing no push "
+        "and repeating none. Exit code 3: a device fault stopped it.",
+        epilog="examples:\n  pushbot collect-priors --config configs/sim.yaml --out runs/session1\n"
+        "  pushbot collect-priors --config configs/sim.yaml --out runs/session1 --resume",
+    )
+    collect.add_argument("--config", type=Path, required=True, help="rig YAML (configs/*.yaml)")
+    collect.add_argument("--out", type=Path, required=True, help="the session directory")
+    collect.add_argument("--pushes", type=int, default=12)
+    collect.add_argument("--resume", action="store_true", help="continue the session in --out")
+    collect.add_argument("--seed", type=int, default=0, help="for the pushes' points and angles")
+    collect.set_defaults(run=_collect)
+
+    trial = groups.add_parser(
+        "trial",
+        help="a recorded planning trial from a session's priors (resumable)",
+        formatter_class=Formatter,
+        description="Push the object to a target with the planner, from the prior pushes of "
+        "a collect-priors session, until within --threshold or --max-steps pushes. Recorded "
+        "like the priors, in --out (default PRIORS/trial), with DIR/recording.rrd.",
+        epilog="examples:\n  pushbot trial --config configs/sim.yaml --priors runs/session1 "
+        "--target 0.30,0.12\n  pushbot trial --config configs/sim.yaml --priors runs/session1 "
+        "--distance 0.2 --planner baseline --out runs/session1/trial-baseline",
+    )
+    trial.add_argument("--config", type=Path, required=True, help="rig YAML (configs/*.yaml)")
+    trial.add_argument("--priors", type=Path, required=True, help="a collect-priors directory")
+    trial.add_argument("--out", type=Path, help="the trial directory (default PRIORS/trial)")
+    trial.add_argument("--target", help="X,Y in the table frame, m (default: --distance away)")
+    trial.add_argument(
+        "--distance",
+        type=float,
+        default=0.3,
+        help="without --target: a target this far, inside the workspace",
+    )
+    trial.add_argument("--planner", default="proposed", help="proposed, baseline")
+    trial.add_argument("--max-steps", type=int, default=14)
+    trial.add_argument("--threshold", type=float, default=0.03, help="success radius, m")
+    trial.add_argument("--checkpoint", type=Path, help="default: the shipped checkpoint")
+    trial.add_argument("--resume", action="store_true")
+    trial.add_argument("--seed", type=int, default=0)
+    trial.add_argument("--json", type=Path, dest="json_out", help="write the result here")
+    trial.set_defaults(run=_trial)
+
+    review = groups.add_parser(
+        "review",
+        help="open a .rrd recording in the rerun viewer, or print its pushes",
+        formatter_class=Formatter,
+        epilog="examples:\n  pushbot review runs/session1/recording.rrd\n"
+        "  pushbot review runs/session1/trial/recording.rrd --summary\n"
+        "  pushbot review runs/demo-0/demo.rrd --web --port 9090",
+    )
+    review.add_argument("recording", type=Path)
+    review.add_argument(
+        "--summary", action="store_true", help="print a table of the pushes (no viewer)"
+    )
+    review.add_argument("--json", action="store_true", help="with --summary: JSON rows")
+    review.add_argument(
+        "--web",
+        action="store_true",
+        help="serve rerun's web viewer instead of opening the native one "
+        "(for a machine without a display; open the URL it prints)",
+    )
+    review.add_argument("--port", type=int, default=9090, help="with --web: the viewer's port")
+    review.set_defaults(run=_review)
+
+
+def _collect(args: argparse.Namespace) -> int:
+    from pushbot.sessions.jobs import collect_priors_job
+    from pushbot.sessions.runners import PRIOR
+
+    check_pushes(args.pushes)
+    check_seed(args.seed)
+    log, recording = collect_priors_job(args.config, args.out, args.pushes, args.resume, args.seed)
+    done, _ = log.pushes(PRIOR)
+    interrupted = sum(bool(r.get("interrupted")) for r in done)
+    print(f"{len(done)} prior pushes in {args.out} ({interrupted} interrupted)")
+    print(f"recording: {recording}")
+    return 0
+
+
+def _trial(args: argparse.Namespace) -> int:
+    from pushbot.sessions.jobs import check_trial_target, trial_job
+
+    if args.planner not in ("proposed", "baseline"):
+        raise InvalidInputError(
+            "--planner must be proposed or baseline (the oracle needs the "
+            "simulator's true outcomes)"
+        )
+    if not 1 <= args.max_steps <= 100 or not 0.005 <= args.threshold <= 0.2:
+        raise InvalidInputError("needs 1 <= --max-steps <= 100 and 0.005 <= --threshold <= 0.2")
+    out = args.out or args.priors / "trial"
+    check_seed(args.seed)
+    if not 0.02 <= args.distance <= 1.0:  # also refuses nan
+        raise InvalidInputError("--distance must be within 0.02..1 m")
+    if args.target is not None:
+        check_trial_target(args.config, args.target)
+    result = trial_job(args.config, args.priors, out, args.target, args.distance, args.planner,
+                       args.max_steps, args.threshold, args.checkpoint, args.resume,
+                       args.seed)  # fmt: skip
+    if args.json_out:
+        write_json(args.json_out, result)
+    word = "reached" if result["success"] else "did not reach"
+    print(f"{word} the target in {result['pushes']} pushes; "
+          f"{result['final_error_m'] * 1000:.0f} mm from it")  # fmt: skip
+    print(f"recording: {result['recording']}")
+    return 0
+
+
+def _review(args: argparse.Namespace) -> int:
+    from pushbot.sessions.recording import read_summary, summary_table
+    from pushbot.sessions.viewer import open_viewer
+
+    rows = read_summary(args.recording)  # also refuses a missing or broken file
+    if args.summary:
+        if args.json:
+            print(json.dumps(rows, indent=2))
+        else:
+            print(summary_table(rows))
+            print(f"{len(rows)} pushes in {args.recording}")
+        return 0
+    return open_viewer(args.recording, args.web, args.port)

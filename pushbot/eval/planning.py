@@ -1,0 +1,220 @@
+"""`pushbot evaluate planning`: the protocol of §5.5.1, every planner on the same trials.
+
+A trial is an object, one of its property configurations and a target direction: the object
+starts at the origin with a random yaw, takes its 12 prior pushes, and must then be pushed to a
+point `distance` away from where it is, in that direction. Every planner runs the trial from the
+same start with the same priors (same seeds, same physics).
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import zlib
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hardware.errors import InvalidInputError
+from hardware.files import atomic_write
+from pushbot.model.catalogue import PLANNER_NAMES
+from pushbot.planning.planner import DEFAULT_CONFIG, PlannerConfig
+from sim_backend.errors import SimulationError
+from sim_backend.properties import draw_configurations
+from sim_backend.shapes import Shape
+
+
+@dataclass(frozen=True)
+class Protocol:
+    shapes: tuple[Shape, ...]
+    planners: tuple[str, ...] = ("proposed", "baseline", "oracle")
+    configs: int = 2
+    targets: int = 2
+    distance: float = 0.3
+    seed: int = 0
+    checkpoint: Path | None = None
+    config: PlannerConfig = DEFAULT_CONFIG
+
+    def trials(self) -> list[tuple[int, int, int]]:
+        return [(s, c, t) for s in range(len(self.shapes)) for c in range(self.configs)
+                for t in range(self.targets)]  # fmt: skip
+
+
+_PREDICTOR: Any = None
+
+
+def _init_worker(checkpoint: Path | None) -> None:
+    import torch
+
+    from pushbot.model.affordance import AffordancePredictor
+
+    global _PREDICTOR
+    torch.set_num_threads(1)
+    _PREDICTOR = AffordancePredictor.from_checkpoint(checkpoint)
+
+
+def _run(args: tuple[Protocol, tuple[int, int, int]]) -> dict[str, Any]:
+    """Every planner on one trial."""
+    from pushbot.planning.sim_table import SimTable
+    from pushbot.planning.trial import run_trial
+
+    protocol, (s, c, t) = args
+    shape = protocol.shapes[s]
+    props = draw_configurations(shape.vertices, shape.name, protocol.seed)[c]
+    trial_seed = zlib.crc32(f"{protocol.seed}/{shape.name}/{c}/{t}".encode())
+    setup = np.random.default_rng(trial_seed)
+    yaw, direction = setup.uniform(-math.pi, math.pi, 2)
+    results = {}
+    for planner in protocol.planners:
+        table = SimTable(shape.vertices, props, np.array([0.0, 0.0, yaw]))
+
+        def target(pose: np.ndarray) -> np.ndarray:
+            return pose[:2] + protocol.distance * np.array(
+                [math.cos(direction), math.sin(direction)]
+            )
+
+        try:
+            result = run_trial(
+                table, _PREDICTOR, target, np.random.default_rng(trial_seed + 1),
+                "proposed" if planner == "proposed_update" else planner, protocol.config,
+                update_priors=planner == "proposed_update",
+            )  # fmt: skip
+            results[planner] = {"success": result.success, "pushes": result.pushes,
+                                "movement": result.accumulated_movement_m,
+                                "final_distance_m": result.final_distance_m,
+                                "tipped_while_planning": result.tipped,
+                                "tipped": False}  # fmt: skip
+        except SimulationError:  # during the priors: the same for every planner, excluded
+            results[planner] = {"tipped": True}
+        finally:
+            table.close()
+    return {"object": shape.name, "config": c, "target": t, "results": results}
+
+
+def evaluate_planning(
+    protocol: Protocol, workers: int = 1, progress: bool = True
+) -> dict[str, Any]:
+    """Run the protocol; aggregate Table 7 and the accumulated movements of Fig. 15."""
+    for name in protocol.planners:
+        if name not in PLANNER_NAMES:
+            raise InvalidInputError(f"unknown planner {name!r}; one of {', '.join(PLANNER_NAMES)}")
+    tasks = [(protocol, trial) for trial in protocol.trials()]
+    if workers > 1:
+        context = mp.get_context("fork")
+        with context.Pool(workers, _init_worker, (protocol.checkpoint,)) as pool:
+            rows = list(_bar(pool.imap(_run, tasks), len(tasks), progress))
+    else:
+        _init_worker(protocol.checkpoint)
+        rows = list(_bar(map(_run, tasks), len(tasks), progress))
+    return aggregate(rows, protocol)
+
+
+def _bar(iterable: Any, total: int, enabled: bool) -> Any:
+    if not enabled:
+        return iterable
+    from tqdm import tqdm
+
+    return tqdm(iterable, total=total, desc="planning trials", unit="trial")
+
+
+def _stats(entries: Sequence[dict[str, Any]], max_steps: int) -> dict[str, Any]:
+    valid = [e for e in entries if not e["tipped"]]
+    if not valid:
+        nan = float("nan")
+        return {"success_rate": nan, "mean_pushes": nan, "std_pushes": nan,
+                "mean_accumulated_movement_m": nan, "trials": 0,
+                "tipped": len(entries)}  # fmt: skip
+    pushes = [e["pushes"] if e["success"] else max_steps for e in valid]
+    return {
+        "success_rate": float(np.mean([e["success"] for e in valid])),
+        "mean_pushes": float(np.mean(pushes)),
+        "std_pushes": float(np.std(pushes)),
+        "mean_accumulated_movement_m": float(np.mean([e["movement"] for e in valid])),
+        "trials": len(valid),
+        "tipped": len(entries) - len(valid),
+    }
+
+
+def aggregate(rows: Sequence[dict[str, Any]], protocol: Protocol) -> dict[str, Any]:
+    max_steps = protocol.config.max_steps
+    planners: dict[str, Any] = {}
+    for name in protocol.planners:
+        entries = [r["results"][name] for r in rows]
+        per_object = {
+            obj: _stats([r["results"][name] for r in rows if r["object"] == obj], max_steps)
+            for obj in dict.fromkeys(r["object"] for r in rows)
+        }
+        planners[name] = _stats(entries, max_steps) | {
+            "per_object": per_object,
+            "movements_m": [e["movement"] for e in entries if not e["tipped"]],
+        }
+    return {
+        "planners": planners,
+        "protocol": {
+            "objects": [s.name for s in protocol.shapes],
+            "configs": protocol.configs,
+            "targets": protocol.targets,
+            "distance_m": protocol.distance,
+            "max_steps": max_steps,
+            "threshold_m": protocol.config.threshold_m,
+            "seed": protocol.seed,
+            "trials": len(rows),
+            "pushes_count_failures_as": max_steps,
+        },
+    }
+
+
+def markdown_table(report: dict[str, Any]) -> str:
+    """Table 7: mean ± std pushes and success rate, per object and planner."""
+    names = list(report["planners"])
+    objects = report["protocol"]["objects"]
+    lines = ["| object | " + " | ".join(f"{n} pushes | {n} success" for n in names) + " |",
+             "|---" * (1 + 2 * len(names)) + "|"]  # fmt: skip
+    for obj in [*objects, "all"]:
+        cells = []
+        for name in names:
+            s = (
+                report["planners"][name]
+                if obj == "all"
+                else report["planners"][name]["per_object"][obj]
+            )
+            cells += [
+                f"{s['mean_pushes']:.1f} ± {s['std_pushes']:.1f}",
+                f"{s['success_rate'] * 100:.0f}%",
+            ]
+        label = "**all**" if obj == "all" else obj
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def movement_plot(report: dict[str, Any], path: Path) -> None:
+    """Fig. 15: the accumulated movement of the object per planner, as box plots."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(report["planners"])
+    data = [np.array(report["planners"][n]["movements_m"]) * 100 for n in names]
+    fig, ax = plt.subplots(figsize=(1.6 * len(names) + 2, 3.5))
+    ax.boxplot(data, tick_labels=names)
+    ax.axhline(report["protocol"]["distance_m"] * 100, color="grey", ls="--", lw=1,
+               label="straight-line distance")  # fmt: skip
+    ax.set_ylabel("accumulated movement (cm)")
+    ax.set_title(f"{report['protocol']['trials']} trials")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    if not path.suffix:  # as savefig does: the default format, its extension appended
+        path = path.with_name(f"{path.name}.{plt.rcParams['savefig.format']}")
+    try:
+        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120))
+    finally:
+        plt.close(fig)
+
+
+def with_config(protocol: Protocol, **changes: Any) -> Protocol:
+    return replace(protocol, config=replace(protocol.config, **changes))

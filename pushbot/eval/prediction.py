@@ -1,0 +1,172 @@
+"""`pushbot evaluate prediction`: the paper's Table 3 for several models on the same tuples.
+
+Every model sees the identical tuples (12 priors + 18 tests, random crop angle, fixed seed).
+Errors: translation = |(dx, dy) error| in mm, rotation = |dθ error| in degrees; mean, std, max,
+min are taken over the errors between the 5th and 95th percentile, as in the paper. Models with a
+std are also scored for calibration: the fraction of per-component errors within 1σ and 2σ
+(0.683 and 0.954 for a well-calibrated Gaussian).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from hardware.errors import InvalidInputError
+from pushbot.model.checkpoint import LoadedModel, Normalisation, load_checkpoint
+from pushbot.model.registry import REFERENCES
+from pushbot.model.representation import RepresentationConfig
+from pushbot.model.training import to_torch
+from pushbot.model.tuples import (
+    PRIORS,
+    collate,
+    read_shard,
+    select_shards,
+    shard_seed,
+    shard_tuples,
+)
+
+REFERENCE_NORMALISATION = Normalisation(translation_m=1.0, rotation_rad=1.0)
+
+
+def trimmed_stats(errors: np.ndarray) -> dict[str, float]:
+    """mean, std, max, min of the errors between the 5th and 95th percentile."""
+    if errors.size == 0:
+        return {"mean": float("nan"), "std": float("nan"), "max": float("nan"), "min": float("nan")}
+    lo, hi = np.percentile(errors, [5, 95])
+    kept = errors[(errors >= lo) & (errors <= hi)]
+    return {
+        "mean": float(kept.mean()),
+        "std": float(kept.std()),
+        "max": float(kept.max()),
+        "min": float(kept.min()),
+    }
+
+
+class _Scores:
+    def __init__(self) -> None:
+        self.translation: list[np.ndarray] = []
+        self.rotation: list[np.ndarray] = []
+        self.within: list[np.ndarray] = []  # (k, 2): per-component within 1σ, 2σ
+
+    def add(self, mean: torch.Tensor, std: torch.Tensor | None, truth: torch.Tensor) -> None:
+        err = (mean - truth).double()
+        self.translation.append(torch.linalg.vector_norm(err[..., :2], dim=-1).flatten().numpy())
+        self.rotation.append(err[..., 2].abs().flatten().numpy())
+        if std is not None:
+            z = (err.abs() / std.double()).reshape(-1)
+            self.within.append(torch.stack([z <= 1.0, z <= 2.0], -1).numpy())
+
+    def result(self) -> dict[str, Any]:
+        t = np.concatenate(self.translation) * 1000.0
+        r = np.degrees(np.concatenate(self.rotation))
+        out: dict[str, Any] = {"translation_mm": trimmed_stats(t), "rotation_deg": trimmed_stats(r)}
+        if self.within:
+            w = np.concatenate(self.within)
+            out["within_1sigma"] = float(w[:, 0].mean())
+            out["within_2sigma"] = float(w[:, 1].mean())
+        else:
+            out["within_1sigma"] = None
+            out["within_2sigma"] = None
+        return out
+
+
+def _unique_names(loaded: Sequence[tuple[Path, LoadedModel]]) -> list[str]:
+    """Model names; ``name (folder/file)`` for a model that appears more than once."""
+    names = [m.name for _, m in loaded]
+    out = [
+        n if names.count(n) == 1 else f"{n} ({p.parent.name}/{p.name})"
+        for n, (p, _) in zip(names, loaded, strict=True)
+    ]
+    return [n if out.count(n) == 1 else f"{n} #{i + 1}" for i, n in enumerate(out)]
+
+
+def evaluate_prediction(
+    data: Path,
+    checkpoints: Sequence[Path | None],
+    references: Sequence[str] = ("knn", "prior_mean"),
+    split: str = "test",
+    tuples_per_config: int = 50,
+    seed: int = 0,
+    batch_size: int = 25,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Score checkpoints (``None`` = the shipped one) and reference predictors on ``data``."""
+    for name in references:
+        if name not in REFERENCES:
+            raise InvalidInputError(
+                f"unknown reference model {name!r}; known: {', '.join(REFERENCES)}"
+            )
+    loaded = [(Path(c) if c else Path("shipped"), load_checkpoint(c)) for c in checkpoints]
+    names = _unique_names(loaded)
+    shards = select_shards(Path(data), split)
+    scores = {n: _Scores() for n in [*names, *references]}
+    abs_t: list[np.ndarray] = []
+    abs_r: list[np.ndarray] = []
+    # Tuples are built at the finest representation any model needs; one set per resolution.
+    reps = {m.representation for _, m in loaded} or {RepresentationConfig()}
+    for shape, config, path in tqdm(shards, desc="evaluate", unit="shard", disable=not progress):
+        cols = read_shard(path)
+        per_rep = {
+            rep: shard_tuples(
+                cols, tuples_per_config, np.random.default_rng(shard_seed(seed, shape, config)), rep
+            )
+            for rep in reps
+        }
+        first = next(iter(per_rep.values()))
+        truth = np.stack([t.outcomes[PRIORS:] for t in first])
+        abs_t.append(np.hypot(truth[..., 0], truth[..., 1]).ravel())
+        abs_r.append(np.abs(truth[..., 2]).ravel())
+        for name, (_, m) in zip(names, loaded, strict=True):
+            for i in range(0, tuples_per_config, batch_size):
+                chunk = per_rep[m.representation][i : i + batch_size]
+                batch = to_torch(collate(chunk), m.normalisation, torch.device("cpu"))
+                with torch.inference_mode():
+                    mean, std, _ = m.model(batch, priors=PRIORS)
+                scale = m.normalisation.scale()
+                true = batch["outcomes"][:, PRIORS:] * scale
+                scores[name].add(mean * scale, None if std is None else std * scale, true)
+        for name in references:
+            batch = to_torch(collate(first), REFERENCE_NORMALISATION, torch.device("cpu"))
+            mean, std, _ = REFERENCES[name](batch, PRIORS)
+            scores[name].add(mean, std, batch["outcomes"][:, PRIORS:])
+    return {
+        "data": str(data),
+        "split": split,
+        "shards": len(shards),
+        "tuples": len(shards) * tuples_per_config,
+        "test_pushes": int(sum(a.size for a in abs_t)),
+        "mean_translation_mm": float(np.concatenate(abs_t).mean() * 1000.0),
+        "mean_rotation_deg": float(np.degrees(np.concatenate(abs_r).mean())),
+        "models": {n: s.result() for n, s in scores.items()},
+    }
+
+
+def markdown_table(report: dict[str, Any]) -> str:
+    """Table 3 layout: translation (mm) and rotation (deg) mean/std/max/min, plus calibration."""
+    lines = [
+        f"Split `{report['split']}`: {report['tuples']} tuples, {report['test_pushes']} test "
+        f"pushes; mean |translation| {report['mean_translation_mm']:.2f} mm, mean |rotation| "
+        f"{report['mean_rotation_deg']:.2f}°.",
+        "",
+        "| model | trans. mean (mm) | std | max | min | rot. mean (°) | std | max | min "
+        "| within 1σ | within 2σ |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in report["models"].items():
+        t, a = r["translation_mm"], r["rotation_deg"]
+
+        def cal(v: float | None) -> str:
+            return "–" if v is None else f"{v:.2f}"
+
+        lines.append(
+            f"| {name} | {t['mean']:.2f} | {t['std']:.2f} | {t['max']:.2f} | {t['min']:.2f} "
+            f"| {a['mean']:.2f} | {a['std']:.2f} | {a['max']:.2f} | {a['min']:.2f} "
+            f"| {cal(r['within_1sigma'])} | {cal(r['within_2sigma'])} |"
+        )
+    return "\n".join(lines) + "\n"

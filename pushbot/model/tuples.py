@@ -1,0 +1,227 @@
+"""Training tuples of §5.1, streamed from SimPush shards: 12 priors + 18 tests on one object.
+
+A tuple is 30 pushes drawn from one shard (one shape, one configuration, one initial pose), shown
+in a crop frame turned by a random angle; mask, pusher points and outcomes turn together. Shards
+are read a few at a time into a shuffle buffer, so memory holds a bounded number of tuples.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from hardware.errors import InvalidInputError
+from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
+from pushbot.model.representation import (
+    RepresentationConfig,
+    centroid_displacement,
+    crop_mask,
+    mask_centroid,
+    rotate_vectors,
+    to_crop_frame,
+)
+from sim_backend.errors import DatasetError
+from sim_backend.shards import read_manifest, unpack_mask
+
+PRIORS = 12
+PUSHES_PER_TUPLE = 30
+TUPLES_PER_CONFIG = 50
+SPLITS = ("train", "test", "all")
+#: Shards whose (shape, config) hash falls in this fraction are held out of training for the
+#: validation curve (seen shapes, unseen property configurations).
+VALIDATION_FRACTION = 0.1
+_READ_COLUMNS = [
+    "shape", "split", "config", "pusher_start_x", "pusher_start_y", "pusher_end_x",
+    "pusher_end_y", "pose_before_x", "pose_before_y", "pose_before_theta", "dx", "dy", "dtheta",
+    "mass", "com_x", "com_y", "inertia_ratio", "contact_friction", "surface_friction", "mask",
+]  # fmt: skip
+
+
+@dataclass
+class PushTuple:
+    """Pushes on one object at one pose, crop frame (metres, radians).
+
+    ``outcomes`` (n, 3): how the mask centroid moves, dx, dy in the crop frame's axes, and dθ.
+    ``properties`` (8,): the privileged vector of NaiveCNN (the polygon's reference point and the
+    CoM in the crop frame / half side (2 + 2), μ_s, μ_c, mass, log10 inertia ratio). ``com`` is
+    the centre of mass in the crop frame (m).
+    """
+
+    mask: np.ndarray
+    starts: np.ndarray
+    ends: np.ndarray
+    outcomes: np.ndarray
+    properties: np.ndarray
+    com: np.ndarray
+    shape: str = ""
+
+    def rotated(self, angle: float, config: RepresentationConfig) -> PushTuple:
+        """The same tuple seen in a crop frame turned by ``angle`` more (mask re-sampled)."""
+        mask = crop_mask(self.mask, config.metres_per_pixel, np.zeros(2), angle, config)
+        props = self.properties.copy()
+        props[0:2] = rotate_vectors(props[0:2], angle)
+        props[2:4] = rotate_vectors(props[2:4], angle)
+        return PushTuple(
+            mask=mask,
+            starts=rotate_vectors(self.starts, angle),
+            ends=rotate_vectors(self.ends, angle),
+            outcomes=rotate_vectors(self.outcomes, angle),
+            properties=props,
+            com=rotate_vectors(self.com, angle),
+            shape=self.shape,
+        )
+
+
+def shard_seed(seed: int, shape: str, config: int) -> list[int]:
+    """A seed sequence for one shard's tuples, independent of shard order."""
+    key = hashlib.sha256(f"{shape}:{config}".encode()).digest()
+    return [seed, int.from_bytes(key[:8], "little")]
+
+
+def is_validation(shape: str, config: int) -> bool:
+    digest = hashlib.sha256(f"val:{shape}:{config}".encode()).digest()
+    return int.from_bytes(digest[:4], "little") / 2**32 < VALIDATION_FRACTION
+
+
+def select_shards(directory: Path, split: str, part: str = "all") -> list[tuple[str, int, Path]]:
+    """Shards of a dataset for a split (``train``/``test``/``all``; user polygons count as test).
+
+    ``part`` is ``fit`` (training shards minus the validation hold-out), ``validation``, or
+    ``all``.
+    """
+    if split not in SPLITS:
+        raise InvalidInputError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
+    manifest = read_manifest(Path(directory))
+    chosen: list[tuple[str, int, Path]] = []
+    shapes = manifest.get("shapes", {})
+    for entry in manifest.get("shards", {}).values():
+        declared = shapes.get(entry["shape"], {}).get("split", "user")
+        shard_split = "train" if declared == "train" else "test"
+        if split != "all" and shard_split != split:
+            continue
+        held = is_validation(entry["shape"], int(entry["config"]))
+        if (part == "fit" and held) or (part == "validation" and not held):
+            continue
+        chosen.append((entry["shape"], int(entry["config"]), Path(directory) / entry["file"]))
+    chosen.sort(key=lambda t: (t[0], t[1]))
+    if not chosen:
+        which = {"fit": " outside the validation hold-out", "validation": " held out for "
+                 "validation", "all": ""}[part]  # fmt: skip
+        raise DatasetError(f"{directory}: no {split}-split shards{which} in this dataset")
+    return chosen
+
+
+def read_shard(path: Path) -> dict[str, np.ndarray]:
+    try:
+        table = pq.read_table(path, columns=_READ_COLUMNS)
+    except (OSError, pa.ArrowInvalid, KeyError) as err:
+        raise DatasetError(f"{path}: unreadable shard ({err})") from err
+    cols = {name: table.column(name).to_numpy(zero_copy_only=False) for name in _READ_COLUMNS}
+    if len(cols["dx"]) < PUSHES_PER_TUPLE:
+        raise DatasetError(f"{path}: {len(cols['dx'])} pushes, a tuple needs {PUSHES_PER_TUPLE}")
+    return cols
+
+
+def shard_tuples(
+    cols: dict[str, np.ndarray],
+    count: int,
+    rng: np.random.Generator,
+    config: RepresentationConfig,
+    pushes: int = PUSHES_PER_TUPLE,
+    rotate: bool = True,
+) -> list[PushTuple]:
+    """``count`` tuples of ``pushes`` pushes from one shard's columns, each at a random angle."""
+    mask224 = unpack_mask(cols["mask"][0], MASK_SIZE)
+    centre = mask_centroid(mask224, METRES_PER_PIXEL)
+    yaw = float(cols["pose_before_theta"][0])
+    starts = np.stack([cols["pusher_start_x"], cols["pusher_start_y"]], -1)
+    ends = np.stack([cols["pusher_end_x"], cols["pusher_end_y"]], -1)
+    # Outcomes are stored in the object frame for the reference point; the models see the
+    # centroid's motion in the crop frame, which starts aligned with the image.
+    origin = np.array([cols["pose_before_x"][0], cols["pose_before_y"][0]])
+    delta = np.stack([cols["dx"], cols["dy"], cols["dtheta"]], -1)
+    delta_world = centroid_displacement(rotate_vectors(delta, yaw), centre - origin)
+    c, s = math.cos(yaw), math.sin(yaw)
+    com_obj = np.array([cols["com_x"][0], cols["com_y"][0]])
+    com_world = origin + np.array(
+        [c * com_obj[0] - s * com_obj[1], s * com_obj[0] + c * com_obj[1]]
+    )
+    out: list[PushTuple] = []
+    for _ in range(count):
+        angle = float(rng.uniform(-math.pi, math.pi)) if rotate else 0.0
+        pick = rng.choice(len(delta), size=pushes, replace=False)
+        com = to_crop_frame(com_world, centre, angle)
+        origin_crop = to_crop_frame(origin, centre, angle) / config.half_extent
+        props = np.array(
+            [
+                origin_crop[0],
+                origin_crop[1],
+                com[0] / config.half_extent,
+                com[1] / config.half_extent,
+                cols["surface_friction"][0],
+                cols["contact_friction"][0],
+                cols["mass"][0],
+                math.log10(cols["inertia_ratio"][0]),
+            ],
+            dtype=np.float32,
+        )
+        out.append(
+            PushTuple(
+                mask=crop_mask(mask224, METRES_PER_PIXEL, centre, angle, config),
+                starts=to_crop_frame(starts[pick], centre, angle),
+                ends=to_crop_frame(ends[pick], centre, angle),
+                outcomes=rotate_vectors(delta_world[pick], angle),
+                properties=props,
+                com=com,
+                shape=str(cols["shape"][0]),
+            )
+        )
+    return out
+
+
+def stream_tuples(
+    shards: list[tuple[str, int, Path]],
+    config: RepresentationConfig,
+    seed: int,
+    tuples_per_config: int = TUPLES_PER_CONFIG,
+    shuffle: bool = True,
+    buffer_shards: int = 16,
+) -> Iterator[PushTuple]:
+    """Every shard's tuples once, in an order fixed by ``seed``; memory: ``buffer_shards`` shards.
+
+    With ``shuffle`` the shard order is permuted and tuples are mixed across a buffer of shards,
+    so a batch is not one object; without it the stream is in shard order (evaluation).
+    """
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(shards)) if shuffle else np.arange(len(shards))
+    buffer: list[PushTuple] = []
+    for n, index in enumerate(order, start=1):
+        shape, cfg_index, path = shards[index]
+        shard_rng = np.random.default_rng(shard_seed(seed, shape, cfg_index))
+        buffer.extend(
+            shard_tuples(read_shard(path), tuples_per_config, shard_rng, config, rotate=shuffle)
+        )
+        if len(buffer) >= buffer_shards * tuples_per_config or n == len(order):
+            if shuffle:
+                buffer = [buffer[i] for i in rng.permutation(len(buffer))]
+            yield from buffer
+            buffer = []
+
+
+def collate(tuples: list[PushTuple]) -> dict[str, np.ndarray]:
+    """Stack tuples with the same number of pushes into batch arrays (float32)."""
+    return {
+        "mask": np.stack([t.mask for t in tuples]).astype(np.float32),
+        "starts": np.stack([t.starts for t in tuples]).astype(np.float32),
+        "ends": np.stack([t.ends for t in tuples]).astype(np.float32),
+        "outcomes": np.stack([t.outcomes for t in tuples]).astype(np.float32),
+        "properties": np.stack([t.properties for t in tuples]).astype(np.float32),
+        "com": np.stack([t.com for t in tuples]).astype(np.float32),
+    }

@@ -1,0 +1,208 @@
+"""The push planner of §4.3: a push-affordance map once per object, then one greedy step per push.
+
+Everything is in the table frame. The object's pose is (x, y, θ) of its mask centroid and its
+tracked rotation; the map's actions are kept in the object's frame at the time the map was made,
+so they follow the object as it moves and turns.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import cv2
+import numpy as np
+from shapely.geometry import Polygon
+
+from hardware.errors import InvalidInputError
+from hardware.topdown import pixel_to_world
+from pushbot.model.affordance import AffordancePredictor, representative_actions
+
+PlannerKind = Literal["proposed", "baseline"]
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """The paper's settings (§4.3, §5.5)."""
+
+    lambda_: float = 1.0
+    top_k: int = 5
+    candidates: int = 100
+    #: Efficient actions closer than this in contact (m) and direction (deg) are duplicates.
+    nms_contact_m: float = 0.01
+    nms_angle_deg: float = 20.0
+    threshold_m: float = 0.03
+    max_steps: int = 14
+
+
+DEFAULT_CONFIG = PlannerConfig()
+
+
+def rotation(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def mask_contour(
+    mask: np.ndarray, metres_per_pixel: float, centre: tuple[float, float]
+) -> np.ndarray:
+    """The mask's outline as a counter-clockwise polygon in the table frame (m)."""
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        raise InvalidInputError("the object mask is empty")
+    outline = max(contours, key=cv2.contourArea)
+    outline = cv2.approxPolyDP(outline, 1.0, True).reshape(-1, 2)  # (col, row), 1 px tolerance
+    if len(outline) < 3:
+        raise InvalidInputError("the object mask is too small for an outline")
+    polygon = pixel_to_world(
+        outline[:, ::-1].astype(float), metres_per_pixel, mask.shape[0], centre
+    )
+    # the outline runs through the boundary pixels' centres: the object's edge is half a pixel
+    # further out (otherwise pushes would start up to ~2 mm inside it)
+    grown = Polygon(polygon).buffer(metres_per_pixel / 2, join_style="mitre", mitre_limit=2.0)
+    if isinstance(grown, Polygon) and not grown.is_empty:
+        polygon = np.asarray(grown.exterior.coords)[:-1]
+    x, y = polygon[:, 0], polygon[:, 1]
+    if np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) < 0:  # clockwise: reverse
+        polygon = polygon[::-1]
+    return polygon
+
+
+@dataclass
+class AffordanceMap:
+    """Representative actions in the object's frame, with their predicted outcomes."""
+
+    contacts: np.ndarray  # (n, 2) relative to the centroid, object axes at map time
+    normals: np.ndarray  # (n, 2) inward unit normals, same axes
+    angles: np.ndarray  # (n,) from the normal, CCW positive
+    mean: np.ndarray  # (n, 3) predicted (dx, dy) in those axes and dθ
+    std: np.ndarray  # (n, 3)
+    efficient: np.ndarray  # indices of the efficient actions {a*}
+    starts: np.ndarray  # (n, 2) pusher paths in the predictor's (mask-centred) frame at map time
+    ends: np.ndarray
+    theta: float = 0.0  # the object's θ when the map was made
+
+    @property
+    def mean_translation(self) -> float:
+        return float(np.linalg.norm(self.mean[:, :2], axis=1).mean())
+
+    def world(self, index: int, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """Contact, inward normal and angle of action `index` on the object at `pose`."""
+        R = rotation(float(pose[2]))
+        return (
+            pose[:2] + R @ self.contacts[index],
+            R @ self.normals[index],
+            float(self.angles[index]),
+        )
+
+
+def build_map(
+    predictor: AffordancePredictor,
+    mask: np.ndarray,
+    metres_per_pixel: float,
+    centre: tuple[float, float],
+    pose: np.ndarray,
+    config: PlannerConfig = DEFAULT_CONFIG,
+) -> AffordanceMap:
+    """The push-affordance map of the object seen in `mask` at `pose` (priors already set)."""
+    polygon = mask_contour(mask, metres_per_pixel, centre) - np.asarray(centre)
+    actions = representative_actions(polygon)
+    mean, std = predictor.predict(actions.starts, actions.ends)
+    R_back = rotation(-float(pose[2]))
+    centroid = pose[:2] - np.asarray(centre)
+    contacts = (actions.contacts - centroid) @ R_back.T
+    normals = actions.normals @ R_back.T
+    amap = AffordanceMap(contacts, normals, actions.angles, mean, std, np.zeros(0, int),
+                         actions.starts, actions.ends, float(pose[2]))  # fmt: skip
+    set_outcomes(amap, mean, std, config, table_axes=True)
+    return amap
+
+
+def set_outcomes(
+    amap: AffordanceMap,
+    mean: np.ndarray,
+    std: np.ndarray,
+    config: PlannerConfig = DEFAULT_CONFIG,
+    table_axes: bool = False,
+) -> None:
+    """Give the map (new) outcomes, in table axes at map time or already in the object's axes,
+    and recompute its efficient actions."""
+    if not np.all(np.isfinite(std)):
+        std = np.ones_like(mean)  # a model without uncertainty: all equally certain
+    if table_axes:
+        R_back = rotation(-amap.theta)
+        mean = np.c_[mean[:, :2] @ R_back.T, mean[:, 2]]
+        std = np.c_[np.abs(std[:, :2] @ R_back.T), std[:, 2]]  # axis-aligned spread, rotated
+    amap.mean, amap.std = np.asarray(mean, float), np.asarray(std, float)
+    amap.efficient = efficient_actions(amap, config)
+
+
+def efficient_actions(amap: AffordanceMap, config: PlannerConfig) -> np.ndarray:
+    """Rank by translating effect, keep the top `candidates`, order them by uncertainty and
+    suppress near-duplicates in contact and direction (non-maximum suppression)."""
+    translation = np.linalg.norm(amap.mean[:, :2], axis=1)
+    top = np.argsort(-translation)[: config.candidates]
+    uncertainty = np.linalg.norm(amap.std[top, :2], axis=1)
+    kept: list[int] = []
+    for i in top[np.argsort(uncertainty)]:
+        direction = _direction(amap, i)
+        duplicate = any(
+            np.linalg.norm(amap.contacts[i] - amap.contacts[j]) < config.nms_contact_m
+            and math.degrees(math.acos(np.clip(direction @ _direction(amap, j), -1, 1)))
+            < config.nms_angle_deg
+            for j in kept
+        )
+        if not duplicate:
+            kept.append(int(i))
+    return np.array(kept, dtype=int)
+
+
+def _direction(amap: AffordanceMap, i: int) -> np.ndarray:
+    return rotation(float(amap.angles[i])) @ amap.normals[i]
+
+
+def costs(
+    amap: AffordanceMap,
+    pose: np.ndarray,
+    target: np.ndarray,
+    kind: PlannerKind = "proposed",
+    config: PlannerConfig = DEFAULT_CONFIG,
+) -> np.ndarray:
+    """Eq. 6 for every representative action (Eqs. 7-9 inside); the baseline's first term only."""
+    R = rotation(float(pose[2]))
+    v_p = amap.mean[:, :2] @ R.T  # predicted displacements now, table axes
+    v_d = np.asarray(target, dtype=float) - pose[:2]
+    v_d_after = v_d - v_p  # Eq. 8
+    first = np.linalg.norm(v_d_after, axis=1) / max(amap.mean_translation, 1e-9)
+    if kind == "baseline":
+        return first
+    best = amap.efficient[int(np.argmax(v_p[amap.efficient] @ v_d))]  # Eq. 7
+    turns = amap.mean[:, 2]
+    c, s = np.cos(turns), np.sin(turns)
+    v = v_p[best]
+    v_p_after = np.stack([c * v[0] - s * v[1], s * v[0] + c * v[1]], axis=1)  # Eq. 9
+    norms = np.linalg.norm(v_d_after, axis=1) * np.linalg.norm(v_p_after, axis=1)
+    cosine = np.einsum("ij,ij->i", v_d_after, v_p_after) / np.maximum(norms, 1e-12)
+    return first - config.lambda_ * cosine  # Eq. 6
+
+
+def choose(
+    amap: AffordanceMap,
+    pose: np.ndarray,
+    target: np.ndarray,
+    rng: np.random.Generator,
+    kind: PlannerKind = "proposed",
+    config: PlannerConfig = DEFAULT_CONFIG,
+    phi: np.ndarray | None = None,
+) -> int:
+    """The action to execute: one of the `top_k` lowest-cost, sampled by a softmax over their
+    (negated, normalised) uncertainties, so the more certain are likelier. `phi`: the costs,
+    where the caller already has them."""
+    if phi is None:
+        phi = costs(amap, pose, target, kind, config)
+    top = np.argsort(phi)[: config.top_k]
+    sigma = np.linalg.norm(amap.std[top, :2], axis=1)
+    logits = -sigma / max(float(sigma.mean()), 1e-12)
+    p = np.exp(logits - logits.max())
+    return int(rng.choice(top, p=p / p.sum()))

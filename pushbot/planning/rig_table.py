@@ -1,0 +1,126 @@
+"""A rig's camera and safety-wrapped pusher as the planner's `Table` (stand-ins and real robot)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hardware.errors import InvalidInputError
+from hardware.types import PushCommand, ToolPose
+from pushbot.model.affordance import make_actions
+from pushbot.planning.trial import View
+
+#: The first look's search grid over the workspace (m).
+SEARCH_STEP_M = 0.06
+#: How far from its last position a tracked object is looked for before it counts as lost.
+SEARCH_RADIUS_M = 0.15
+
+
+class RigTable:
+    """A rig's camera and pusher as a `Table`: every push through the safety layer, every pose
+    from perception (the same code drives the stand-ins and a real robot).
+
+    Before each look the arm takes the camera over the object's last position; pushes are the
+    push primitive at `push_height` above the fitted table plane.
+    """
+
+    def __init__(
+        self,
+        rig: Any,
+        push_height: float = 0.012,
+        approach_height: float = 0.06,
+        speed: float = 0.02,
+        look_height: float = 0.25,
+    ) -> None:
+        from calibration.perception import PerceptionConfig
+        from calibration.tracking import RotationTracker
+        from pushbot.rig.build import mount_transform
+
+        self.rig = rig
+        limits = rig.config.safety
+        (x0, y0, _), (x1, y1, _) = limits.workspace_min, limits.workspace_max
+        # up to 15 cm: the pusher tip itself, in view below the camera, is higher
+        self.perception = PerceptionConfig((x0, x1, y0, y1), max_height=0.15)
+        self.tracker = RotationTracker()
+        self.mount = mount_transform(rig.config)
+        self.push_height, self.approach_height = push_height, approach_height
+        self.speed, self.look_height = speed, look_height
+        self.T_world_table: np.ndarray | None = None
+        #: The θ frame the tracker is in: the session whose reference it continues, if any.
+        self.frame: str | None = None
+        self.last_frame: Any = None  # the Frame and Perception of the latest look
+        self.last_perception: Any = None
+        self.last_xy = np.array(rig.pusher.home_pose.position[:2]) + self.mount[:2, 3]
+
+    def _look_pose(self) -> ToolPose:
+        """A tool pose whose camera looks straight down at the last known object position."""
+        limits = self.rig.config.safety
+        x, y = self.last_xy - self.mount[:2, 3]
+        x = float(np.clip(x, limits.workspace_min[0], limits.workspace_max[0]))
+        y = float(np.clip(y, limits.workspace_min[1], limits.workspace_max[1]))
+        return ToolPose.pointing_down(x, y, limits.table_z + self.look_height)
+
+    def observe(self) -> View:
+        """The object as the camera sees it from above its last position. Where it is not (the
+        first look, or it moved), the workspace is searched: a 6 cm grid, nearest first (within
+        15 cm once tracked), until the object is wholly in view."""
+        try:
+            return self._observe()
+        except InvalidInputError:
+            pass
+        limits = self.rig.config.safety
+        (x0, y0, _), (x1, y1, _) = limits.workspace_min, limits.workspace_max
+        grid = np.stack(
+            np.meshgrid(
+                np.arange(x0, x1 + 1e-9, SEARCH_STEP_M), np.arange(y0, y1 + 1e-9, SEARCH_STEP_M)
+            ),
+            -1,
+        ).reshape(-1, 2)
+        start = self.last_xy.copy()
+        distance = np.linalg.norm(grid - start, axis=1)
+        if self.tracker.theta is not None:  # tracked so far: it cannot have gone far
+            grid, distance = grid[distance < SEARCH_RADIUS_M], distance[distance < SEARCH_RADIUS_M]
+        spots = grid[np.argsort(distance)]
+        last: Exception | None = None
+        for spot in spots:
+            self.last_xy = np.asarray(spot, dtype=float)  # the camera over this table point
+            try:
+                return self._observe()
+            except InvalidInputError as exc:
+                last = exc
+        raise InvalidInputError(f"could not find the object in the workspace ({last})")
+
+    def _observe(self) -> View:
+        from calibration.perception import perceive
+
+        pusher = self.rig.pusher
+        pusher.move_to(self._look_pose(), pusher.travel_speed)
+        frame = self.rig.camera.read()
+        result = perceive(frame.depth, frame.intrinsics, frame.T_base_camera, self.perception,
+                          self.T_world_table)  # fmt: skip
+        self.T_world_table = result.T_world_table
+        self.last_frame, self.last_perception = frame, result
+        theta = self.tracker.update(result.mask_topdown, float(result.pose[2]))
+        self.last_xy = result.pose[:2].copy()
+        pose = np.array([result.pose[0], result.pose[1], theta])
+        return View(result.mask_topdown, result.centre, pose)
+
+    def push(self, contact: np.ndarray, normal: np.ndarray, angle: float, length: float) -> None:
+        actions = make_actions(contact[None], normal[None], np.array([angle]), length)
+        T = self.T_world_table if self.T_world_table is not None else np.eye(4)
+
+        def base(xy: np.ndarray) -> np.ndarray:
+            return (T @ np.array([xy[0], xy[1], 0.0, 1.0]))[:3]
+
+        start, end = base(actions.starts[0]), base(actions.ends[0])
+        table_z = float(T[2, 3])
+        command = PushCommand(
+            start=(float(start[0]), float(start[1])),
+            end=(float(end[0]), float(end[1])),
+            push_z=table_z + self.push_height,
+            approach_z=table_z + self.approach_height,
+            speed=self.speed,
+            travel_speed=self.rig.pusher.travel_speed,
+        )
+        self.rig.pusher.push(command)

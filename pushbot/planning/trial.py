@@ -1,0 +1,279 @@
+"""One planning trial: 12 prior pushes, the affordance map, then greedy pushes to the target.
+
+The trial talks to a `Table`: something that shows the object (mask, pose) and pushes it: a
+`RigTable` (a rig's camera and safety-wrapped pusher) or a `SimTable` (the evaluation's pybullet
+physics with exact masks). This module imports neither, nor pybullet.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from hardware.errors import InvalidInputError
+from hardware.topdown import METRES_PER_PIXEL
+from pushbot.model.affordance import AffordancePredictor, make_actions
+from pushbot.model.catalogue import PLANNERS
+from pushbot.planning.planner import (
+    DEFAULT_CONFIG,
+    AffordanceMap,
+    PlannerConfig,
+    PlannerKind,
+    build_map,
+    choose,
+    costs,
+    mask_contour,
+    rotation,
+    set_outcomes,
+)
+from sim_backend.errors import SimulationError
+from sim_backend.geometry import perimeter_points
+from sim_backend.planar import wrap_angle
+
+PUSH_LENGTH_M = 0.03
+
+
+@dataclass(frozen=True)
+class View:
+    """What the table shows: a top-down mask centred on `centre` and the centroid pose."""
+
+    mask: np.ndarray
+    centre: tuple[float, float]
+    pose: np.ndarray  # (x, y, θ) of the mask centroid, table frame
+
+
+class Table(Protocol):
+    """Shows the object and pushes it (table frame)."""
+
+    def observe(self) -> View: ...
+
+    def push(
+        self, contact: np.ndarray, normal: np.ndarray, angle: float, length: float
+    ) -> None: ...
+
+
+@runtime_checkable
+class OracleTable(Table, Protocol):
+    """A table that knows the true outcome of every action (the simulator's)."""
+
+    def true_outcomes(self, amap: AffordanceMap, view: View) -> np.ndarray: ...
+
+
+@dataclass
+class TrialResult:
+    success: bool
+    pushes: int
+    accumulated_movement_m: float
+    final_distance_m: float
+    path: list[list[float]] = field(default_factory=list)  # (x, y, θ) after each push
+    #: The planner's own push tipped the object over (a failure, not an excused trial).
+    tipped: bool = False
+
+
+@dataclass(frozen=True)
+class PlannedPrior:
+    """One prior push on the object as `view` shows it: a random contour point, a direction
+    U(-60°, 60°) from the inward normal, 3 cm."""
+
+    contact: np.ndarray
+    normal: np.ndarray
+    angle: float
+    start: np.ndarray  # the pusher's path, table frame
+    end: np.ndarray
+
+
+def plan_prior(view: View, rng: np.random.Generator) -> PlannedPrior:
+    polygon = mask_contour(view.mask, METRES_PER_PIXEL, view.centre)
+    contact, normal = perimeter_points(polygon, rng.uniform(0, 1, 1))
+    angle = math.radians(rng.uniform(-60.0, 60.0))
+    actions = make_actions(contact, normal, np.array([angle]), PUSH_LENGTH_M)
+    return PlannedPrior(contact[0], normal[0], angle, actions.starts[0], actions.ends[0])
+
+
+def express_priors(
+    records: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
+    reference: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """(pose before, pusher start, pusher end, pose after) records, each re-expressed on the
+    object as it is at pose `reference`: the predictor's priors (table axes)."""
+    starts, ends, outcomes = [], [], []
+    for before, start, end, after in records:
+        turn = float(reference[2] - before[2])
+        R = rotation(turn)
+        starts.append(reference[:2] + R @ (start - before[:2]))
+        ends.append(reference[:2] + R @ (end - before[:2]))
+        outcomes.append([*(R @ (after[:2] - before[:2])), wrap_angle(float(after[2] - before[2]))])
+    return {"starts": np.array(starts).reshape(-1, 2), "ends": np.array(ends).reshape(-1, 2),
+            "outcomes": np.array(outcomes).reshape(-1, 3)}  # fmt: skip
+
+
+def collect_priors(
+    table: Table, rng: np.random.Generator, count: int = 12
+) -> dict[str, np.ndarray]:
+    """`count` prior pushes, expressed in the frame of the object as it is after the last one
+    (the map's pose); "view" is that last view."""
+    records = []
+    for _ in range(count):
+        before = table.observe()
+        prior = plan_prior(before, rng)
+        table.push(prior.contact, prior.normal, prior.angle, PUSH_LENGTH_M)
+        after = table.observe()
+        records.append((before.pose, prior.start, prior.end, after.pose))
+    reference = table.observe()
+    return {"view": reference, **express_priors(records, reference.pose)}
+
+
+@dataclass(frozen=True)
+class PlannedPush:
+    """The next push: map action `index`, where it touches the object now and what the model
+    expects (table axes now)."""
+
+    index: int
+    contact: np.ndarray
+    normal: np.ndarray
+    angle: float
+    start: np.ndarray
+    end: np.ndarray
+    predicted: np.ndarray  # (dx, dy, dθ)
+    predicted_std: np.ndarray
+    cost: float
+
+
+class Trial:
+    """A planning trial from its priors, one push at a time (`plan`, then `execute`).
+
+    `kind`: "proposed" (Eq. 6), "baseline" (its first term only), or "oracle": the proposed
+    cost on the simulator's true outcome of every action (a `SimTable` only) with no
+    uncertainty, the upper bound for any model. `update_priors` adds each executed push to the
+    priors and refreshes the map (beyond the paper). `target` is a table position, or a
+    function of the object's pose once the priors are done.
+    """
+
+    def __init__(
+        self,
+        table: Table,
+        predictor: AffordancePredictor,
+        priors: dict[str, Any],
+        target: np.ndarray | Callable[[np.ndarray], np.ndarray],
+        rng: np.random.Generator,
+        kind: str = "proposed",
+        config: PlannerConfig = DEFAULT_CONFIG,
+        update_priors: bool = False,
+    ) -> None:
+        if kind not in PLANNERS:
+            raise InvalidInputError(f"unknown planner {kind!r}; one of {', '.join(PLANNERS)}")
+        self.table, self.predictor, self.rng = table, predictor, rng
+        self.kind, self.config, self.update_priors = kind, config, update_priors
+        self.view: View = priors["view"]
+        self.map_view = self.view  # the view the map (and the predictor's mask) was made from
+        self.centre = np.asarray(self.view.centre)
+        # the predictor's frame is centred on the mask: shift everything by the mask's centre
+        self.starts = priors["starts"] - self.centre
+        self.ends = priors["ends"] - self.centre
+        self.outcomes = priors["outcomes"]
+        predictor.set_object(self.view.mask, METRES_PER_PIXEL, self.starts, self.ends,
+                             self.outcomes)  # fmt: skip
+        self.amap = build_map(predictor, self.view.mask, METRES_PER_PIXEL, self.view.centre,
+                              self.view.pose, config)  # fmt: skip
+        if kind == "oracle":
+            if not isinstance(table, OracleTable):
+                raise InvalidInputError("the oracle planner needs the simulator's table")
+            set_outcomes(amap := self.amap, table.true_outcomes(amap, self.view),
+                         np.zeros_like(amap.mean), config)  # fmt: skip
+        self.cost_kind: PlannerKind = "baseline" if kind == "baseline" else "proposed"
+        self.pose = self.view.pose
+        self.target = np.asarray(target(self.pose) if callable(target) else target, dtype=float)
+        self.steps, self.moved, self.tipped = 0, 0.0, False
+        self.path: list[list[float]] = []
+        self.last_costs = np.zeros(len(self.amap.angles))
+
+    @property
+    def distance(self) -> float:
+        return float(np.linalg.norm(self.pose[:2] - self.target))
+
+    @property
+    def success(self) -> bool:
+        return self.distance < self.config.threshold_m and not self.tipped
+
+    @property
+    def done(self) -> bool:
+        return self.success or self.tipped or self.steps >= self.config.max_steps
+
+    def costs(self) -> np.ndarray:
+        """Every map action's cost now (Eq. 6, or the baseline's first term)."""
+        return costs(self.amap, self.pose, self.target, self.cost_kind, self.config)
+
+    def plan(self) -> PlannedPush:
+        """The next push; its costs over the whole map stay in `last_costs` (for the UI)."""
+        self.last_costs = self.costs()
+        index = choose(self.amap, self.pose, self.target, self.rng, self.cost_kind, self.config,
+                       self.last_costs)  # fmt: skip
+        contact, normal, angle = self.amap.world(index, self.pose)
+        actions = make_actions(contact[None], normal[None], np.array([angle]), PUSH_LENGTH_M)
+        R = rotation(float(self.pose[2]))
+        mean, std = self.amap.mean[index], self.amap.std[index]
+        return PlannedPush(index, contact, normal, angle, actions.starts[0], actions.ends[0],
+                           np.r_[R @ mean[:2], mean[2]], np.r_[np.abs(R) @ std[:2], std[2]],
+                           float(self.last_costs[index]))  # fmt: skip
+
+    def execute(self, planned: PlannedPush) -> np.ndarray:
+        """Push, look, and return the new pose. A push that tips the object fails the trial."""
+        if self.done:
+            raise InvalidInputError("the trial is over: nothing more to push")
+        try:
+            self.table.push(planned.contact, planned.normal, planned.angle, PUSH_LENGTH_M)
+        except SimulationError:  # tipped by the planner's push: the trial fails
+            self.tipped = True
+            self.steps = self.config.max_steps
+            raise
+        self.view = self.table.observe()
+        new = self.view.pose
+        self.moved += float(np.linalg.norm(new[:2] - self.pose[:2]))
+        turn = wrap_angle(float(new[2] - self.pose[2]))
+        if self.update_priors and self.kind != "oracle":
+            # the executed action, relative to the object, is the map's action `index`; its
+            # outcome turned into the map's axes
+            back = rotation(self.amap.theta - float(self.pose[2]))
+            self.starts = np.vstack([self.starts, self.amap.starts[planned.index]])
+            self.ends = np.vstack([self.ends, self.amap.ends[planned.index]])
+            self.outcomes = np.vstack([self.outcomes, [*(back @ (new[:2] - self.pose[:2])), turn]])
+            self.predictor.set_object(self.map_view.mask, METRES_PER_PIXEL, self.starts,
+                                      self.ends, self.outcomes)  # fmt: skip
+            set_outcomes(self.amap, *self.predictor.predict(self.amap.starts, self.amap.ends),
+                         self.config, table_axes=True)  # fmt: skip
+        self.pose = np.array([new[0], new[1], self.pose[2] + turn])
+        self.steps += 1
+        self.path.append([float(v) for v in self.pose])
+        return self.pose
+
+    def result(self) -> TrialResult:
+        pushes = self.steps if self.success else self.config.max_steps
+        return TrialResult(self.success, pushes, self.moved, self.distance, self.path,
+                           tipped=self.tipped)  # fmt: skip
+
+
+def run_trial(
+    table: Table,
+    predictor: AffordancePredictor,
+    target: np.ndarray | Callable[[np.ndarray], np.ndarray],
+    rng: np.random.Generator,
+    kind: str = "proposed",
+    config: PlannerConfig = DEFAULT_CONFIG,
+    update_priors: bool = False,
+) -> TrialResult:
+    """Priors, the map, then push until within `threshold_m` of `target` or `max_steps` pushes
+    (see `Trial` for the arguments)."""
+    if kind not in PLANNERS:
+        raise InvalidInputError(f"unknown planner {kind!r}; one of {', '.join(PLANNERS)}")
+    trial = Trial(table, predictor, collect_priors(table, rng), target, rng, kind, config,
+                  update_priors)  # fmt: skip
+    while not trial.done:
+        try:
+            trial.execute(trial.plan())
+        except SimulationError:
+            break
+    return trial.result()

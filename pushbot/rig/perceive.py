@@ -1,0 +1,196 @@
+"""One depth frame from files to the object's mask files (`pushbot perceive`): the frame and
+its calibration read and checked, perception, continuous θ from a previous frame, and every output
+written together or not at all."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hardware.errors import InvalidInputError
+from hardware.files import current_umask
+
+PERCEIVE_OUTPUTS = ("mask_topdown.png", "mask_image.png", "object.json", "overlay.png")
+
+
+def perceive_files(
+    depth_path: Path,
+    camera_pose: Path,
+    out: Path,
+    intrinsics_path: Path | None = None,
+    K: Sequence[float] | None = None,
+    color_path: Path | None = None,
+    workspace_box: Sequence[float] | None = None,
+    min_height: float = 0.0025,
+    previous: Path | None = None,
+) -> tuple[dict[str, Any], float]:
+    """Perceive the object in one frame and write mask_topdown.png, mask_image.png, object.json
+    (and overlay.png with a colour image) into `out`; the summary and the object's area (m²).
+    Intrinsics come from a calibration file or from `K` = (fx, fy, cx, cy)."""
+    import cv2
+
+    from calibration.files import load_intrinsics, load_pose
+    from calibration.perception import PerceptionConfig, perceive
+    from calibration.tracking import RotationTracker
+    from hardware.types import Intrinsics
+
+    depth = _load_depth(depth_path)
+    height, width = depth.shape[:2]
+    if intrinsics_path is not None:
+        intrinsics = load_intrinsics(intrinsics_path, image_size=(width, height)).intrinsics
+    else:
+        fx, fy, cx, cy = K
+        finite = all(math.isfinite(v) for v in K)
+        if not (
+            finite and 1 <= fx <= 1e5 and 1 <= fy <= 1e5 and 0 <= cx < width and 0 <= cy < height
+        ):
+            raise InvalidInputError(
+                f"--K {list(K)}: needs fx, fy of 1-1e5 px and the principal point inside the "
+                f"{width}x{height} depth image"
+            )
+        intrinsics = Intrinsics(width, height, fx, fy, cx, cy)
+    T_world_camera = load_pose(camera_pose)
+    workspace = tuple(workspace_box) if workspace_box else _default_workspace(T_world_camera)
+    _check_output_dir(out)
+    colour = None
+    if color_path is not None:
+        if not color_path.is_file():
+            raise InvalidInputError(f"--color {color_path}: no such file")
+        colour = cv2.imread(str(color_path), cv2.IMREAD_COLOR)
+        if colour is None:
+            raise InvalidInputError(f"{color_path}: not a readable image")
+        if colour.shape[:2] != (height, width):
+            raise InvalidInputError(
+                f"{color_path}: {colour.shape[1]}x{colour.shape[0]}, "
+                f"but the depth is {width}x{height}"
+            )
+    config = PerceptionConfig(workspace=workspace, min_height=min_height)
+    result = perceive(depth, intrinsics, T_world_camera, config)
+    if previous is not None:
+        tracker = RotationTracker()
+        previous_mask, previous_theta = _load_previous(previous)
+        tracker.update(previous_mask, previous_theta)
+        result.pose[2] = tracker.update(result.mask_topdown, float(result.pose[2]))
+        result.stats["registration_overlap"] = tracker.last_overlap
+    summary = result.summary() | {"workspace_m": list(workspace)}
+    outputs = {
+        "mask_topdown.png": lambda p: cv2.imwrite(p, result.mask_topdown * 255),
+        "mask_image.png": lambda p: cv2.imwrite(p, result.mask_image),
+        "object.json": lambda p: Path(p).write_text(json.dumps(summary, indent=2)),
+    }
+    if colour is not None:
+        outputs["overlay.png"] = lambda p: cv2.imwrite(p, _overlay(colour, result.mask_image))
+    _write_all(out, outputs)
+    return summary, result.area_m2
+
+
+def _load_depth(path: Path) -> np.ndarray:
+    try:
+        with open(path, "rb") as handle:
+            magic = handle.read(6)
+    except FileNotFoundError:
+        raise InvalidInputError(f"{path}: no such depth file") from None
+    except OSError as exc:
+        raise InvalidInputError(f"{path}: cannot be read ({exc.strerror})") from None
+    if magic != b"\x93NUMPY":
+        raise InvalidInputError(f"{path}: not a .npy depth array (save it with numpy.save)")
+    try:
+        depth = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise InvalidInputError(f"{path}: no such depth file") from None
+    except (ValueError, OSError, EOFError) as exc:
+        raise InvalidInputError(f"{path}: not a .npy depth array ({exc})") from None
+    if not isinstance(depth, np.ndarray):
+        raise InvalidInputError(f"{path}: not a .npy array (an .npz archive?); save one array")
+    from calibration.pointcloud import depth_image
+
+    try:
+        return depth_image(depth)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"{path}: {exc}") from None
+
+
+def _default_workspace(T_world_camera: np.ndarray) -> tuple[float, float, float, float]:
+    """A 0.6 m square around where the optical axis meets world z = 0 (or below the camera)."""
+    origin, axis = T_world_camera[:3, 3], T_world_camera[:3, 2]
+    if axis[2] < -1e-3:
+        hit = origin + axis * (-origin[2] / axis[2])
+    else:
+        hit = origin
+    return (hit[0] - 0.3, hit[0] + 0.3, hit[1] - 0.3, hit[1] + 0.3)
+
+
+def _load_previous(directory: Path) -> tuple[np.ndarray, float]:
+    import cv2
+
+    if not (directory / "mask_topdown.png").is_file():
+        raise InvalidInputError(f"--previous {directory}: no mask_topdown.png there")
+    mask = cv2.imread(str(directory / "mask_topdown.png"), cv2.IMREAD_GRAYSCALE)
+    try:
+        theta = json.loads((directory / "object.json").read_text())["pose"]["theta_deg"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise InvalidInputError(f"--previous {directory}: no readable object.json") from None
+    if mask is None or not mask.any():
+        raise InvalidInputError(f"--previous {directory}: no readable mask_topdown.png")
+    return (mask > 127).astype(np.uint8), math.radians(float(theta))
+
+
+def _overlay(colour: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    import cv2
+
+    out = colour.copy()
+    contours, _ = cv2.findContours((mask > 0).astype(np.uint8), cv2.RETR_EXTERNAL,
+                                   cv2.CHAIN_APPROX_NONE)  # fmt: skip
+    cv2.drawContours(out, contours, -1, (255, 0, 255), 2)
+    return out
+
+
+def _check_output_dir(out: Path) -> None:
+    """Refuse an --out that cannot hold the outputs, before any work is done."""
+    if out.exists() and not out.is_dir():
+        raise InvalidInputError(f"--out {out}: exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InvalidInputError(f"--out {out}: cannot be created ({exc.strerror})") from None
+    if not os.access(out, os.W_OK):
+        raise InvalidInputError(f"--out {out}: is not writable")
+
+
+def _write_all(out: Path, outputs: dict) -> None:
+    """Every output to a temporary file first, then all renamed into place; a stale output of
+    an earlier run that this one does not write (overlay.png without --color) is removed."""
+    written: dict[Path, str] = {}
+    try:
+        for name, write in outputs.items():
+            target = out / name
+            if target.is_dir():
+                raise InvalidInputError(f"{target}: is a directory")
+            fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{target.stem}.", suffix=target.suffix)
+            os.close(fd)
+            written[target] = tmp
+            if write(tmp) is False:
+                raise InvalidInputError(f"{target}: could not be written")
+            os.chmod(tmp, 0o666 & ~current_umask())
+    except OSError as exc:
+        for tmp in written.values():
+            Path(tmp).unlink(missing_ok=True)
+        raise InvalidInputError(f"--out {out}: cannot write ({exc.strerror})") from None
+    except BaseException:
+        for tmp in written.values():
+            Path(tmp).unlink(missing_ok=True)
+        raise
+    for target, tmp in written.items():
+        os.replace(tmp, target)
+    for name in PERCEIVE_OUTPUTS:
+        if name not in outputs:
+            (out / name).unlink(missing_ok=True)
+
+

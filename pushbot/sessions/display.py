@@ -1,0 +1,64 @@
+"""World-frame geometry of what a session shows (shared by the web UI and the recordings).
+
+Everything is in the rig's base frame with the table at `table_z`: the object's outline, the
+push-affordance heatmap along it, action arrows (the pusher's path) and colours for values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hardware.topdown import METRES_PER_PIXEL
+from pushbot.planning.planner import AffordanceMap, mask_contour, rotation
+
+#: Drawn just above the table so it is not hidden in it.
+LIFT_M = 0.002
+
+
+def lift(xy: np.ndarray, z: float) -> np.ndarray:
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    return np.c_[xy, np.full(len(xy), z)]
+
+
+def outline(mask: np.ndarray, centre: tuple[float, float], z: float) -> np.ndarray:
+    """(N+1, 3) closed outline of a top-down mask."""
+    polygon = mask_contour(mask, METRES_PER_PIXEL, centre)
+    return lift(np.vstack([polygon, polygon[:1]]), z + LIFT_M)
+
+
+@dataclass(frozen=True)
+class MapGeometry:
+    """The map's actions on the object at a pose: contacts, pusher paths, values."""
+
+    contacts: np.ndarray  # (n, 3)
+    starts: np.ndarray  # (n, 3)
+    ends: np.ndarray  # (n, 3)
+    std: np.ndarray  # (n,) predicted translation uncertainty, m
+
+
+def map_geometry(amap: AffordanceMap, pose: np.ndarray, z: float) -> MapGeometry:
+    R = rotation(float(pose[2]))
+    contacts = pose[:2] + amap.contacts @ R.T
+    c, s_ = np.cos(amap.angles), np.sin(amap.angles)  # each normal turned by its angle
+    n = amap.normals
+    directions = np.c_[c * n[:, 0] - s_ * n[:, 1], s_ * n[:, 0] + c * n[:, 1]]
+    directions = directions @ R.T
+    ends = contacts + 0.03 * directions
+    starts = contacts - 0.01 * directions
+    return MapGeometry(lift(contacts, z + LIFT_M), lift(starts, z + LIFT_M),
+                       lift(ends, z + LIFT_M), np.linalg.norm(amap.std[:, :2], axis=1))  # fmt: skip
+
+
+def colours(values: np.ndarray, reverse: bool = False) -> np.ndarray:
+    """uint8 (n, 3) viridis colours, low = dark (or bright with `reverse`)."""
+    from matplotlib import colormaps
+
+    v = np.asarray(values, dtype=float)
+    finite = np.isfinite(v)
+    lo, hi = (v[finite].min(), v[finite].max()) if finite.any() else (0.0, 1.0)
+    t = np.where(finite, (v - lo) / max(hi - lo, 1e-12), 0.0)
+    if reverse:
+        t = 1.0 - t
+    return (colormaps["viridis"](t)[:, :3] * 255).astype(np.uint8)

@@ -1,0 +1,35 @@
+"""rerun's viewer for a recording: native, or its web viewer for a machine without a display."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import urllib.parse
+from pathlib import Path
+
+from hardware.errors import InvalidInputError
+
+
+def open_viewer(recording: Path, web: bool = False, port: int = 9090) -> int:
+    """Run rerun's viewer on `recording` until it is closed (or Ctrl-C); its exit code."""
+    viewer = [sys.executable, "-m", "rerun", str(recording)]
+    if web:
+        if not 1 <= port <= 65534:
+            raise InvalidInputError("--port must be within 1..65534")
+        grpc = port + 1
+        viewer[3:3] = ["--serve-web", "--web-viewer-port", str(port), "--port", str(grpc)]
+        proxy = urllib.parse.quote(f"rerun+http://localhost:{grpc}/proxy", safe="")
+        print(f"rerun web viewer: http://127.0.0.1:{port}?url={proxy} (Ctrl-C to stop)")
+    else:
+        print(f"opening the rerun viewer: {' '.join(viewer)}")
+    # its own process group: rerun's launcher starts the viewer as a child of its own, and
+    # Ctrl-C here must stop both
+    child = subprocess.Popen(viewer, start_new_session=True)
+    try:
+        return child.wait()
+    except KeyboardInterrupt:
+        os.killpg(child.pid, signal.SIGTERM)
+        child.wait()
+        return 0

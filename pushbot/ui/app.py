@@ -1,0 +1,75 @@
+"""`pushbot serve`: the live operator UI in the browser (viser), composed of its parts.
+
+The scene and the panel are shared by every tab (viser syncs `server.scene` / `server.gui` to all
+clients). Off 127.0.0.1 an operator token is needed for anything that moves the robot: the page
+must be opened as `http://HOST:PORT/?websocket=ws://HOST:PORT/?token=TOKEN` (viser's own
+`websocket` parameter carries the token to the server); viewing and the e-stop need none.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import viser
+
+from pushbot.planning.trial import PlannedPush, Trial
+from pushbot.sessions.observers import Look, Observer
+from pushbot.sessions.operator import Operator
+from pushbot.ui.panel import Panel
+from pushbot.ui.poller import Poller
+from pushbot.ui.scene import Scene
+from pushbot.ui.server import TokenGate
+
+POLL_S = 0.25  # the live status's refresh period
+
+
+class WebUI(Observer):
+    """An `Operator`'s scene and panel on a viser server, told of its session, refreshed live."""
+
+    def __init__(
+        self, server: viser.ViserServer, operator: Operator, token: str | None = None
+    ) -> None:
+        self.server, self.operator = server, operator
+        self.gate = TokenGate(server, token)
+        self.scene = Scene(server, operator.rig.config.safety)
+        self.panel = Panel(server, operator, self.gate)
+        self.scene.on_pick(self._set_target)
+        uncertainty = self.panel.uncertainty
+        uncertainty.on_update(lambda _: self.scene.show_uncertainty(bool(uncertainty.value)))
+        self._poller = Poller(self._refresh, POLL_S, name="pushbot-ui-poll")
+
+    def _set_target(self, client_id: int | None, xy: np.ndarray) -> None:
+        if not self.panel.permits(client_id, "set the target"):
+            self.scene.place_target(self.operator.target)  # back where the operator has it
+            return
+        if self.operator.set_target(xy):
+            self.scene.place_target(xy)
+            self.on_message(f"target set to ({xy[0]:.3f}, {xy[1]:.3f}) m")
+
+    def _refresh(self) -> None:
+        pose = self.operator.rig.pusher.tool_pose()
+        self.panel.refresh(pose)
+        self.scene.tool.position = tuple(round(float(v), 4) for v in pose.position)
+
+    # ---- the session's observer -------------------------------------------------------------
+    def on_look(self, step: int, look: Look) -> None:
+        self.scene.show_look(look)
+
+    def on_prior(self, record: dict[str, Any]) -> None:
+        self.panel.show_progress(record["index"] + 1)
+
+    def on_map(self, trial: Trial) -> None:
+        self.scene.place_target(trial.target)
+
+    def on_plan(self, step: int, trial: Trial, planned: PlannedPush) -> None:
+        self.scene.show_plan(trial, planned)
+
+    def on_push(self, record: dict[str, Any], trial: Trial | None) -> None:
+        self.scene.add_push(record)
+
+    def on_message(self, text: str) -> None:
+        self.panel.say(text)
+
+    def close(self) -> None:
+        self._poller.close()

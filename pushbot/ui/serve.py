@@ -1,0 +1,60 @@
+"""`pushbot serve`: a rig, its operator and the web UI over it, until Ctrl-C."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def serve(
+    config: Path,
+    host: str,
+    port: int,
+    token: str | None,
+    out: Path | None = None,
+    checkpoints: Sequence[Path] = (),
+    pushes: int = 12,
+) -> Path:
+    """Serve the operator UI for the rig of `config` (sessions and one recording in `out`);
+    prints the address first and the recording's path last, which it returns."""
+    from pushbot.rig.build import build_rig
+    from pushbot.sessions.operator import SHIPPED, Operator
+    from pushbot.ui.app import WebUI
+    from pushbot.ui.server import open_server, operator_url, stop_server
+
+    models: dict[str, Path | None] = {SHIPPED: None}
+    if checkpoints:
+        from pushbot.model.checkpoint import load_checkpoint
+
+        for path in checkpoints:
+            load_checkpoint(path)  # refuse a bad file before serving
+            models[path.name] = path
+    out = out or Path("runs") / time.strftime("serve-%Y%m%d-%H%M%S")
+    rig = build_rig(config)
+    rig.connect()
+    try:
+        server = open_server(host, port)
+        operator = Operator(rig, out, [], models, pushes)
+        ui = WebUI(server, operator, token)
+        operator.observer.observers.append(ui)
+        print(f"pushbot UI: {operator_url(host, server.get_port(), token)}")
+        print(f"sessions and recording in {out} (Ctrl-C to stop)")
+        operator.look()
+        wait_for_interrupt()
+        ui.close()
+        operator.close()
+        stop_server(server)
+        print(f"recording: {operator.recorder.path}")
+    finally:
+        rig.disconnect()
+    return operator.recorder.path
+
+
+def wait_for_interrupt() -> None:
+    """Sleep until Ctrl-C (a UI that stays up)."""
+    try:
+        while True:
+            time.sleep(1)
+    except KeyboardInterrupt:
+        pass

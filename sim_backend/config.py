@@ -1,0 +1,125 @@
+"""The simulated devices' configs (camera, pusher, their faults) and the scene, registered here.
+
+The registry's `sim` camera and pusher live in the `scene` world. No pybullet here: loading a rig
+file imports this module, and only building a simulated rig imports the simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from hardware.config import CameraConfig, PusherConfig
+from hardware.config_schema import require
+from hardware.registry import register_world
+
+#: The top-level section of the world the simulated devices share.
+SCENE = "scene"
+
+
+@dataclass(frozen=True)
+class CameraFaults:
+    """Injected camera faults (simulation): a hang after N frames, every Nth frame dropped."""
+
+    timeout_after_frames: int | None = None
+    drop_every: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.timeout_after_frames is not None:
+            require(self.timeout_after_frames >= 0, "timeout_after_frames", "must be >= 0")
+        if self.drop_every is not None:
+            require(self.drop_every >= 2, "drop_every", "must be >= 2 (1 would drop every frame)")
+
+
+@dataclass(frozen=True)
+class PusherFaults:
+    """Injected arm faults (simulation): an error or an e-stop half-way along push number N."""
+
+    error_at_push: int | None = None
+    error_code: int = 31
+    estop_at_push: int | None = None
+
+    def __post_init__(self) -> None:
+        for key in ("error_at_push", "estop_at_push"):
+            value = getattr(self, key)
+            require(value is None or value >= 1, key, "pushes are counted from 1")
+        require(self.error_code >= 1, "error_code", "a controller error code is >= 1")
+
+
+@CameraConfig.register_subclass(
+    "sim", "sim_backend.sim_camera:SimDepthCamera.from_context", world=SCENE
+)
+@dataclass(frozen=True)
+class SimCameraConfig(CameraConfig):
+    """A rendered pinhole camera with RealSense-like intrinsics and a depth error model."""
+
+    type: Literal["sim"] = "sim"
+    fx: float = 615.0
+    fy: float = 615.0
+    cx: float | None = None  # default: image centre
+    cy: float | None = None
+    near: float = 0.07
+    far: float = 3.0
+    #: Depth noise std at 1 m (m); it grows with the square of the depth, as for stereo.
+    depth_noise_at_1m: float = 0.0
+    #: Fraction of pixels with no depth return.
+    dropout: float = 0.0
+    seed: int = 0
+    faults: CameraFaults = field(default_factory=CameraFaults)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(0 < self.fx <= 20 * self.width, "fx", "must be within (0, 20 x width] px")
+        require(0 < self.fy <= 20 * self.height, "fy", "must be within (0, 20 x height] px")
+        if self.cx is not None:
+            require(0 <= self.cx < self.width, "cx", "must lie within the image")
+        if self.cy is not None:
+            require(0 <= self.cy < self.height, "cy", "must lie within the image")
+        require(self.seed >= 0, "seed", "must be >= 0")
+        require(0 < self.near < self.far <= 100, "near", "must satisfy 0 < near < far <= 100 m")
+        require(self.depth_noise_at_1m >= 0, "depth_noise_at_1m", "must be >= 0")
+        require(0 <= self.dropout < 1, "dropout", "must be within [0, 1)")
+
+
+@PusherConfig.register_subclass("sim", "sim_backend.sim_arm:SimArmPusher.from_context", world=SCENE)
+@dataclass(frozen=True)
+class SimPusherConfig(PusherConfig):
+    """A pybullet xArm-like arm whose pusher tip moves the simulated object."""
+
+    type: Literal["sim"] = "sim"
+    #: The pusher sphere's radius (m).
+    tip_radius: float = 0.00475
+    #: Give up (unreachable) when IK leaves the tip this far from its target (m).
+    ik_tolerance: float = 0.002
+    #: Pace motions to the wall clock (for watching them live); otherwise as fast as it computes.
+    realtime: bool = False
+    faults: PusherFaults = field(default_factory=PusherFaults)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(0.001 <= self.tip_radius <= 0.05, "tip_radius", "must be within 1..50 mm")
+        require(self.ik_tolerance > 0, "ik_tolerance", "must be > 0")
+
+
+@register_world(SCENE, "sim_backend.sim_scene:SimScene.for_rig")
+@dataclass(frozen=True)
+class SceneConfig:
+    """The simulated table's one object: a library shape at a table pose (x, y m, yaw deg)."""
+
+    shape: str = "rect_10x8"
+    pose: tuple[float, float, float] = (0.4, 0.0, 0.0)
+    mass: float = 0.2
+    surface_friction: float = 0.5
+    contact_friction: float = 0.5
+    #: The centre of mass in the shape's frame (m), and the inertia's ratio to a uniform plate's.
+    com: tuple[float, float] = (0.0, 0.0)
+    inertia_ratio: float = 1.0
+
+    def __post_init__(self) -> None:
+        require(abs(self.pose[0]) <= 2 and abs(self.pose[1]) <= 2, "pose", "x, y within ±2 m")
+        require(all(abs(c) <= 0.2 for c in self.com), "com", "x, y within ±0.2 m")
+        require(0.01 <= self.inertia_ratio <= 100, "inertia_ratio", "must be within 0.01..100")
+        require(abs(self.pose[2]) <= 360, "pose", "yaw within ±360°")
+        require(0.01 <= self.mass <= 10.0, "mass", "must be within 0.01..10 kg")
+        for key in ("surface_friction", "contact_friction"):
+            require(0.01 <= getattr(self, key) <= 2.0, key, "must be within 0.01..2")

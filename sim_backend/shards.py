@@ -1,0 +1,80 @@
+"""Reading a SimPush dataset (the manifest, shards, packed masks) without the simulator: what
+training and evaluation need, and `pushbot dataset info`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from hardware.topdown import MASK_SIZE
+from sim_backend.errors import DatasetError
+
+FORMAT = "pushbot-simpush"
+FORMAT_VERSION = 1
+
+
+def shard_relpath(shape_name: str, config_index: int) -> str:
+    return f"shards/{shape_name}/{config_index:03d}.parquet"
+
+
+def pack_mask(mask: np.ndarray) -> bytes:
+    return np.packbits(mask.astype(bool)).tobytes()
+
+
+def unpack_mask(blob: bytes, size: int = MASK_SIZE) -> np.ndarray:
+    bits = np.unpackbits(np.frombuffer(blob, dtype=np.uint8))[: size * size]
+    return bits.reshape(size, size)
+
+
+def read_manifest(directory: Path) -> dict[str, Any]:
+    path = Path(directory) / "manifest.json"
+    if not path.is_file():
+        raise DatasetError(f"{directory}: not a pushbot dataset (no manifest.json)")
+    try:
+        manifest = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise DatasetError(f"{path}: unreadable manifest ({err})") from err
+    if manifest.get("format") != FORMAT:
+        raise DatasetError(f"{path}: not a {FORMAT} manifest")
+    return manifest
+
+
+def dataset_info(directory: Path) -> dict[str, Any]:
+    """Counts, shapes, configurations, mean |translation| and |rotation|, disk size."""
+    directory = Path(directory)
+    manifest = read_manifest(directory)
+    shards = manifest.get("shards", {})
+    translations: list[np.ndarray] = []
+    rotations: list[np.ndarray] = []
+    per_shape: dict[str, int] = {}
+    for entry in shards.values():
+        path = directory / entry["file"]
+        try:
+            t = pq.read_table(path, columns=["dx", "dy", "dtheta"])
+        except (OSError, pa.ArrowInvalid) as err:
+            raise DatasetError(f"{path}: unreadable shard ({err})") from err
+        dx, dy, dth = (t.column(c).to_numpy() for c in ("dx", "dy", "dtheta"))
+        translations.append(np.hypot(dx, dy))
+        rotations.append(np.abs(dth))
+        per_shape[entry["shape"]] = per_shape.get(entry["shape"], 0) + 1
+    trans = np.concatenate(translations) if translations else np.zeros(0)
+    rot = np.concatenate(rotations) if rotations else np.zeros(0)
+    size = sum(f.stat().st_size for f in directory.rglob("*") if f.is_file())
+    return {
+        "directory": str(directory),
+        "pushes": int(trans.size),
+        "shards": len(shards),
+        "shapes": len(per_shape),
+        "shape_names": sorted(per_shape),
+        "configurations": len(shards),
+        "configurations_per_shape": per_shape,
+        "mean_translation_mm": float(trans.mean() * 1000) if trans.size else 0.0,
+        "mean_rotation_deg": float(np.degrees(rot.mean())) if rot.size else 0.0,
+        "disk_bytes": int(size),
+        "seed": manifest.get("seed"),
+    }
