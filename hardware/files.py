@@ -10,6 +10,7 @@ The temporary file is removed on any failure, including an interrupt.
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from collections.abc import Callable
@@ -73,11 +74,27 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, *, durable: bool 
                         durable=durable)  # fmt: skip
 
 
+def strict_json(document: Any, indent: int | None = 2) -> str:
+    """`document` as strict JSON: a NaN or infinite number (no value) is written as null, which
+    every JSON parser reads (bare NaN is not JSON)."""
+    return json.dumps(_finite(document), indent=indent, allow_nan=False)
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
 def atomic_write_json(
     path: str | os.PathLike[str], document: Any, *, durable: bool = False
 ) -> Path:
-    """`document` as indented JSON (see `atomic_write`)."""
-    return atomic_write_text(path, json.dumps(document, indent=2), durable=durable)
+    """`document` as indented strict JSON (see `strict_json` and `atomic_write`)."""
+    return atomic_write_text(path, strict_json(document), durable=durable)
 
 
 def _fsync_directory(directory: Path) -> None:

@@ -16,7 +16,7 @@ import yaml
 
 from hardware.errors import InvalidInputError
 from sim_backend.properties import draw_configurations
-from sim_backend.shapes import Shape, get_shape, select_shapes
+from sim_backend.shapes import Shape, get_shape, load_polygon_file, select_shapes
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM_CONFIG = ROOT / "configs" / "sim.yaml"
@@ -25,8 +25,10 @@ SIM_CONFIG = ROOT / "configs" / "sim.yaml"
 WORKSPACE = ([0.12, -0.30, 0.0], [0.60, 0.30, 0.30])
 #: Where the object starts: a region from which a 30 cm target fits the workspace.
 START_REGION = ((0.26, 0.30), (-0.14, -0.10))
-#: Objects whose centre of mass sits far off-centre tip over in the simulator (a known defect,
-#: docs/planning.md); the demo keeps it within this fraction of the shape's half-extent.
+#: The demo's objects keep their centre of mass within this fraction of the half-extent and
+#: weigh at least MIN_MASS_KG. (Chosen when light, off-centre objects still tipped over in the
+#: simulator; they no longer do, docs/simulator.md, but the demo's measured runs in
+#: docs/operator.md were made with these limits, so they stay until those are measured again.)
 MAX_COM_FRACTION = 0.3
 MIN_MASS_KG = 0.3
 
@@ -40,6 +42,8 @@ class DemoObject:
     contact_friction: float
     com: tuple[float, float]
     inertia_ratio: float
+    #: The polygon file the shape came from, if not the library.
+    source: str | None = None
 
     def describe(self) -> str:
         return (
@@ -49,10 +53,13 @@ class DemoObject:
         )
 
 
-def pick_object(seed: int, name: str | None = None) -> DemoObject:
-    """A held-out test shape (or `name`) with one of its SimPush property draws."""
+def pick_object(seed: int, name: str | None = None, polygon: Path | None = None) -> DemoObject:
+    """A held-out test shape (or `name`, or a polygon file's) with one of its SimPush property
+    draws."""
     rng = np.random.default_rng(seed)
-    if name:
+    if polygon is not None:
+        shape = load_polygon_file(polygon)
+    elif name:
         shape = get_shape(name)
     else:
         shapes = select_shapes("test")
@@ -70,6 +77,7 @@ def pick_object(seed: int, name: str | None = None) -> DemoObject:
         float(props.contact_friction),
         (float(com[0]), float(com[1])),
         float(np.clip(props.inertia_ratio, 0.05, 20.0)),
+        str(polygon) if polygon is not None else None,
     )
 
 
@@ -78,6 +86,7 @@ def write_rig_config(directory: Path, obj: DemoObject, handeye: str | None = Non
     document = yaml.safe_load(SIM_CONFIG.read_text())
     document["scene"] = {
         "shape": obj.shape.name,
+        **({"polygon": str(Path(obj.source).resolve())} if obj.source else {}),
         "pose": list(obj.pose),
         "mass": obj.mass,
         "surface_friction": obj.surface_friction,
@@ -121,6 +130,7 @@ class DemoRequest:
     headless: bool = False
     seed: int = 0
     object: str | None = None
+    polygon: Path | None = None
     target: str | None = None
     record: Path | None = None
     out: Path | None = None
@@ -173,7 +183,7 @@ def run_demo(request: DemoRequest) -> dict[str, Any]:
     from pushbot.ui.server import check_host, open_server, operator_url, stop_server
 
     out, recording = request.directory, request.recording
-    obj = pick_object(request.seed, request.object)
+    obj = pick_object(request.seed, request.object, request.polygon)
     server = ui = token = None
     if not request.headless:
         token = check_host(request.host, request.token)

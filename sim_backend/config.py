@@ -104,9 +104,12 @@ class SimPusherConfig(PusherConfig):
 @register_world(SCENE, "sim_backend.sim_scene:SimScene.for_rig")
 @dataclass(frozen=True)
 class SceneConfig:
-    """The simulated table's one object: a library shape at a table pose (x, y m, yaw deg)."""
+    """The simulated table's one object: a library shape, or a polygon file's (a perceived
+    object's twin, say), at a table pose (x, y m, yaw deg)."""
 
     shape: str = "rect_10x8"
+    #: A polygon file (JSON/YAML, or `pushbot perceive`'s object.json) instead of `shape`.
+    polygon: str | None = None
     pose: tuple[float, float, float] = (0.4, 0.0, 0.0)
     mass: float = 0.2
     surface_friction: float = 0.5

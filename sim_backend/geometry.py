@@ -17,10 +17,10 @@ from sim_backend.errors import InvalidPolygonError
 
 ArrayLike2D = np.ndarray | Sequence[Sequence[float]]
 
-#: Allowed extents along the principal axes (minimum-area bounding rectangle), metres.
-SHORT_SIDE_RANGE_M: tuple[float, float] = (0.035, 0.17)
-LONG_SIDE_RANGE_M: tuple[float, float] = (0.06, 0.20)
-SIZE_TOLERANCE_M: float = 1e-6
+#: What any polygon must be to simulate: at least 1 cm² (smaller is degenerate for a 9.5 mm
+#: pusher) and at most 0.5 m along its long side (a table-top object).
+MIN_AREA_M2: float = 1e-4
+MAX_LONG_SIDE_M: float = 0.5
 
 # Relative tolerance on cross products when deciding convexity (collinear vertices are allowed).
 _CONVEX_RTOL = 1e-9
@@ -160,8 +160,8 @@ def validate_polygon(name: str, vertices: object, source: str = "") -> np.ndarra
 
     Refuses, with :class:`InvalidPolygonError` naming ``source``/``name`` and the reason, a wrong
     array shape, fewer than 3 vertices, non-finite values, repeated vertices, self-intersection,
-    clockwise order (signed area <= 0) and principal extents outside
-    ``SHORT_SIDE_RANGE_M`` x ``LONG_SIDE_RANGE_M``.
+    clockwise order (signed area <= 0), an area under ``MIN_AREA_M2`` and a long side over
+    ``MAX_LONG_SIDE_M``.
     """
     where = f"{source}: " if source else ""
 
@@ -186,16 +186,11 @@ def validate_polygon(name: str, vertices: object, source: str = "") -> np.ndarra
     area = polygon_area(v)
     if area <= 0.0:
         raise fail(f"vertices are clockwise (signed area {area:.3g} m² <= 0); list them CCW")
-    short, long = principal_extents(v)
-    lo_s, hi_s = SHORT_SIDE_RANGE_M
-    lo_l, hi_l = LONG_SIDE_RANGE_M
-    tol = SIZE_TOLERANCE_M
-    if not (lo_s - tol <= short <= hi_s + tol and lo_l - tol <= long <= hi_l + tol):
-        raise fail(
-            f"size {short * 100:.1f} x {long * 100:.1f} cm (short x long side) out of range: "
-            f"short side must be {lo_s * 100:g}-{hi_s * 100:g} cm, "
-            f"long side {lo_l * 100:g}-{hi_l * 100:g} cm"
-        )
+    if area < MIN_AREA_M2:
+        raise fail(f"degenerate: area {area * 1e4:.2f} cm² is under {MIN_AREA_M2 * 1e4:g} cm²")
+    _, long = principal_extents(v)
+    if long > MAX_LONG_SIDE_M:
+        raise fail(f"huge: {long * 100:.1f} cm long, over {MAX_LONG_SIDE_M * 100:g} cm")
     return v
 
 

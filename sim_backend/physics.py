@@ -9,7 +9,8 @@ The measured pybullet traps (see the guide) and how this module meets each of th
 * a flat bottom makes 2-4 flickering floor contacts: the object stands on small support spheres
   (equal-area centres of its footprint) on a compliant floor, so the pressure distribution is a
   well-posed elastic one and does not depend on the world yaw;
-* ``createCollisionShapeArray`` keeps 16 shapes: convex pieces + supports are kept within 16;
+* ``createCollisionShapeArray`` keeps 16 shapes: the convex pieces are the objects of one OBJ
+  file, which pybullet loads as one compound of convex hulls, so any number of pieces fits;
 * OBJ files are cached by name: each piece gets a unique file name;
 * ``getBasePositionAndOrientation`` is the CoM frame: poses are converted to the object frame;
 * inertia is set with ``changeDynamics(localInertiaDiagonal=...)``, together with the mass:
@@ -35,6 +36,7 @@ from sim_backend.errors import SimulationError
 from sim_backend.geometry import convex_split, pusher_path
 from sim_backend.planar import (
     DATASET_SETTINGS,
+    TIPPED_RAD,
     SimSettings,
     relative_pose,
     rotation,
@@ -42,13 +44,16 @@ from sim_backend.planar import (
 )
 from sim_backend.properties import ObjectProperties
 
-MAX_COMPOUND_SHAPES = 16
 PUSHER_MASS = 1.0
 PUSHER_MAX_FORCE = 50.0
 PUSHER_PARK = (10.0, 10.0)
 #: pybullet pads every convex mesh by this much (measured: contact 1 mm before the face).
 MESH_MARGIN = 0.001
 GRAVITY = 9.81
+#: Contacts of the object further apart than this are left out of the solver (m).
+CONTACT_PROCESSING_M = 0.0005
+#: The tilt is read every this many solver steps during a push (about 33 ms at 240 Hz).
+TILT_EVERY = 8
 
 
 def support_centres(vertices: np.ndarray, count: int, samples: int = 60) -> np.ndarray:
@@ -86,6 +91,17 @@ def support_centres(vertices: np.ndarray, count: int, samples: int = 60) -> np.n
     return centres
 
 
+def tip_stops(
+    vertices: np.ndarray, reach: float, size: float = 0.001, tolerance: float = 0.0015
+) -> list[np.ndarray]:
+    """Square feet (side `size` before pybullet's margin pads them) at the corners of the
+    footprint's convex hull grown by `reach`, simplified within `tolerance`."""
+    hull = Polygon(vertices).convex_hull.buffer(reach, join_style="mitre").simplify(tolerance)
+    half = size / 2
+    square = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
+    return [c + square for c in np.asarray(hull.exterior.coords)[:-1]]
+
+
 def prism_inertia(
     vertices: np.ndarray, mass: float, thickness: float, com: np.ndarray
 ) -> np.ndarray:
@@ -114,6 +130,13 @@ class PushOutcome:
     pusher_end: np.ndarray
     com_before: np.ndarray
     com_after: np.ndarray
+    #: The largest angle between the object's up axis and the vertical during the push (rad).
+    max_tilt: float = 0.0
+
+    @property
+    def tipped(self) -> bool:
+        """Tilted past `TIPPED_RAD`: the push left the planar problem."""
+        return self.max_tilt > TIPPED_RAD
 
     def rotated(self, yaw: float) -> PushOutcome:
         """The same push with the whole world turned by `yaw` about the origin."""
@@ -133,6 +156,7 @@ class PushOutcome:
             pusher_end=point(self.pusher_end),
             com_before=point(self.com_before),
             com_after=point(self.com_after),
+            max_tilt=self.max_tilt,
         )
 
 
@@ -188,27 +212,27 @@ class PushWorld:
         if self.body is not None:
             p.removeBody(self.body, physicsClientId=self.client)
         pieces = convex_split(vertices)
-        n_support = min(s.support_points, MAX_COMPOUND_SHAPES - len(pieces))
-        if n_support < 3:
-            raise SimulationError(f"object needs {len(pieces)} convex pieces; at most 13 supported")
+        n_support = s.support_points
         supports = support_centres(vertices, n_support)
         lift = 2.0 * s.support_radius - s.support_sink
-        types, radii, files, positions, visual_files = [], [], [], [], []
-        for piece in pieces:
-            collision_path = Path(self._tmp.name) / f"piece-{uuid.uuid4().hex}.obj"
-            _write_prism_obj(collision_path, inset_for_margin(piece), lift, lift + s.thickness)
-            visual_path = Path(self._tmp.name) / f"visual-{uuid.uuid4().hex}.obj"
-            _write_prism_obj(visual_path, piece, lift, lift + s.thickness)
-            types.append(p.GEOM_MESH)
-            radii.append(0.0)
-            files.append(str(collision_path))
-            visual_files.append(str(visual_path))
-            positions.append([0.0, 0.0, 0.0])
-        for q in supports:
-            types.append(p.GEOM_SPHERE)
-            radii.append(s.support_radius)
-            files.append("")
-            positions.append([float(q[0]), float(q[1]), s.support_radius])
+        # Every convex piece is one object of a single OBJ file, which pybullet loads as one
+        # compound of convex hulls: no limit on the pieces (a shape array keeps only 16 shapes).
+        collision_path = Path(self._tmp.name) / f"pieces-{uuid.uuid4().hex}.obj"
+        prisms = [(q, lift, lift + s.thickness) for q in collision_pieces(vertices)]
+        if s.tip_stop_gap is not None:  # feet clear of the floor at rest (margin included)
+            z0 = s.tip_stop_gap + MESH_MARGIN
+            # and 1 mm below the pusher's lowest point (both padded by the margin)
+            z1 = max(z0 + 1e-4, min(z0 + 0.001, self.push_height - s.pusher_radius - 0.002))
+            prisms += [(foot, z0, z1) for foot in tip_stops(vertices, s.tip_stop_reach)]
+        _write_prisms_obj(collision_path, prisms)
+        visual_path = Path(self._tmp.name) / f"visual-{uuid.uuid4().hex}.obj"
+        _write_prisms_obj(visual_path, [(q, lift, lift + s.thickness) for q in pieces])
+        types = [p.GEOM_MESH] + [p.GEOM_SPHERE] * n_support
+        radii = [0.0] + [s.support_radius] * n_support
+        files = [str(collision_path)] + [""] * n_support
+        positions = [[0.0, 0.0, 0.0]] + [
+            [float(q[0]), float(q[1]), s.support_radius] for q in supports
+        ]
         shape = p.createCollisionShapeArray(
             shapeTypes=types,
             radii=radii,
@@ -217,13 +241,11 @@ class PushWorld:
             collisionFramePositions=positions,
             physicsClientId=self.client,
         )
-        n_pieces = len(pieces)
-        visual = p.createVisualShapeArray(
-            shapeTypes=types[:n_pieces],
-            fileNames=visual_files,
-            meshScales=[[1, 1, 1]] * n_pieces,
-            visualFramePositions=positions[:n_pieces],
-            rgbaColors=[[0.85, 0.45, 0.2, 1.0]] * n_pieces,
+        visual = p.createVisualShape(
+            p.GEOM_MESH,
+            fileName=str(visual_path),
+            meshScale=[1, 1, 1],
+            rgbaColor=[0.85, 0.45, 0.2, 1.0],
             physicsClientId=self.client,
         )
         com = np.array([props.com_x, props.com_y])
@@ -250,6 +272,9 @@ class PushWorld:
             localInertiaDiagonal=inertia.tolist(),
             linearDamping=0.0,
             angularDamping=0.0,
+            # contacts further apart than this are not the solver's: the tip stops, 2 mm clear of
+            # the floor, cost nothing until they near it (same outcomes, measured; 1.7x faster)
+            contactProcessingThreshold=CONTACT_PROCESSING_M,
             physicsClientId=self.client,
         )
         floor_dynamics: dict[str, float] = {"lateralFriction": props.surface_friction}
@@ -282,6 +307,16 @@ class PushWorld:
         th = p.getEulerFromQuaternion(quat)[2]
         origin = np.array(com[:2]) - rotation(th) @ self._com_local[:2]
         return np.array([origin[0], origin[1], th])
+
+    def up_z(self) -> float:
+        """The vertical component of the object's up axis (1 when flat)."""
+        _, q = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        x, y = q[0], q[1]
+        return 1.0 - 2.0 * (x * x + y * y)
+
+    def tilt(self) -> float:
+        """The angle between the object's up axis and the vertical now (rad)."""
+        return math.acos(max(-1.0, min(1.0, self.up_z())))
 
     def com(self) -> np.ndarray:
         com, _ = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
@@ -343,6 +378,7 @@ class PushWorld:
             [start[0], start[1], height],
             physicsClientId=c,
         )
+        up_z = 1.0  # the lowest z component of the object's up axis seen
         for k in range(1, steps + 1):
             target = start + direction * (travel * k / steps)
             p.changeConstraint(
@@ -352,9 +388,12 @@ class PushWorld:
                 physicsClientId=c,
             )
             p.stepSimulation(physicsClientId=c)
+            if k % TILT_EVERY == 0:
+                up_z = min(up_z, self.up_z())
         p.removeConstraint(drive, physicsClientId=c)
         end = self.pusher_position()
         self.settle(s.rest_time)
+        up_z = min(up_z, self.up_z())
         pose1 = self.pose()
         if not np.all(np.isfinite(pose1)):
             raise SimulationError("the simulation diverged (non-finite object pose)")
@@ -366,6 +405,7 @@ class PushWorld:
             pusher_end=end,
             com_before=com0,
             com_after=self.com(),
+            max_tilt=math.acos(max(-1.0, min(1.0, up_z))),
         )
 
     def push_from_rest(
@@ -413,28 +453,37 @@ class PushWorld:
         self.close()
 
 
-def inset_for_margin(piece: np.ndarray, margin: float = MESH_MARGIN) -> np.ndarray:
-    """The convex piece shrunk by pybullet's mesh collision margin, which pads it back out.
+def collision_pieces(vertices: np.ndarray, margin: float = MESH_MARGIN) -> list[np.ndarray]:
+    """Convex pieces of the polygon shrunk by pybullet's mesh collision margin, which pads each
+    piece back out: their padded union is the polygon (corners rounded by `margin`). Parts of the
+    polygon thinner than twice the margin are kept unshrunk (then up to `margin` too large)."""
+    inner = Polygon(vertices).buffer(-margin, join_style="mitre")
+    parts = [g for g in getattr(inner, "geoms", [inner]) if not g.is_empty]
+    if not parts or sum(g.area for g in parts) < 0.5 * Polygon(vertices).area:
+        return convex_split(vertices)
+    pieces: list[np.ndarray] = []
+    for part in parts:
+        ring = np.asarray(part.simplify(1e-6).exterior.coords)[:-1]
+        pieces += convex_split(ring if Polygon(ring).exterior.is_ccw else ring[::-1])
+    return pieces
 
-    A piece too thin to shrink is kept as it is (then up to `margin` too large locally).
-    """
-    inner = Polygon(piece).buffer(-margin, join_style="mitre")
-    if inner.is_empty or inner.geom_type != "Polygon" or inner.area < 0.05 * Polygon(piece).area:
-        return piece
-    coords = np.asarray(inner.exterior.coords)[:-1]
-    return coords if Polygon(coords).exterior.is_ccw else coords[::-1]
 
-
-def _write_prism_obj(path: Path, polygon: np.ndarray, z0: float, z1: float) -> None:
-    """Write a convex prism (polygon extruded from z0 to z1) as a Wavefront OBJ file."""
-    lines = [f"v {x:.7f} {y:.7f} {z:.7f}" for z in (z0, z1) for x, y in polygon]
-    n = len(polygon)
-    # Triangles only: pybullet's renderer reads just the first three vertices of a face.
-    for i in range(1, n - 1):
-        lines.append(f"f 1 {i + 2} {i + 1}")
-        lines.append(f"f {n + 1} {n + i + 1} {n + i + 2}")
-    for i in range(n):
-        j = (i + 1) % n
-        lines.append(f"f {i + 1} {j + 1} {n + j + 1}")
-        lines.append(f"f {i + 1} {n + j + 1} {n + i + 1}")
+def _write_prisms_obj(path: Path, prisms: list[tuple[np.ndarray, float, float]]) -> None:
+    """Write convex prisms (polygon, z0, z1: the polygon extruded from z0 to z1) as the objects
+    of one Wavefront OBJ file: pybullet makes one convex hull of each object."""
+    lines: list[str] = []
+    first = 1  # OBJ vertex indices count from 1 across the whole file
+    for k, (polygon, z0, z1) in enumerate(prisms):
+        lines.append(f"o piece{k}")
+        lines += [f"v {x:.7f} {y:.7f} {z:.7f}" for z in (z0, z1) for x, y in polygon]
+        n = len(polygon)
+        # Triangles only: pybullet's renderer reads just the first three vertices of a face.
+        for i in range(1, n - 1):
+            lines.append(f"f {first} {first + i + 1} {first + i}")
+            lines.append(f"f {first + n} {first + n + i} {first + n + i + 1}")
+        for i in range(n):
+            j = (i + 1) % n
+            lines.append(f"f {first + i} {first + j} {first + n + j}")
+            lines.append(f"f {first + i} {first + n + j} {first + n + i}")
+        first += 2 * n
     path.write_text("\n".join(lines) + "\n")

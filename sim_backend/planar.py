@@ -8,6 +8,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+#: A push that tilts the object more than this has tipped it (10°): no longer planar.
+TIPPED_RAD = math.radians(10.0)
+
 
 @dataclass(frozen=True)
 class SimSettings:
@@ -25,6 +28,10 @@ class SimSettings:
     pusher_radius: float = 0.00475
     thickness: float = 0.02
     cone_friction: bool = True
+    #: Tip stops (docs/simulator.md): invisible feet this far above the floor at rest (None:
+    #: none), this far outside the footprint's convex hull, so that no push can tip the object.
+    tip_stop_gap: float | None = 0.002
+    tip_stop_reach: float = 0.015
 
 
 #: The paper's quasi-static setting: 6 mm/s, at pybullet's default 240 Hz, 50 solver iterations.

@@ -153,8 +153,10 @@ def load_polygon_file(path: str | Path) -> Shape:
     """Read a user polygon from JSON (``.json``) or YAML (``.yaml``/``.yml``).
 
     The file holds exactly ``name`` (str) and ``vertices`` (list of [x, y] in metres, object
-    frame, CCW, simple; concave allowed). Problems raise :class:`InvalidInputError` (or its
-    subclass :class:`InvalidPolygonError`) naming the file and the reason.
+    frame, CCW, simple; concave allowed), or is the ``object.json`` of ``pushbot perceive``,
+    whose ``outline`` holds them (a perceived object's twin). Problems raise
+    :class:`InvalidInputError` (or its subclass :class:`InvalidPolygonError`) naming the file
+    and the reason.
     """
     p = Path(path)
     suffix = p.suffix.lower()
@@ -177,6 +179,11 @@ def load_polygon_file(path: str | Path) -> Shape:
         raise InvalidInputError(
             f"{p}: expected a mapping with keys 'name' and 'vertices', got {type(data).__name__}"
         )
+    if "outline" in data and "vertices" not in data:  # `pushbot perceive`'s object.json
+        data = data["outline"]
+        if not isinstance(data, dict) or data.get("frame") != "object":
+            raise InvalidInputError(f"{p}: 'outline' must hold name, frame: object, vertices")
+        data = {k: v for k, v in data.items() if k != "frame"}
     unknown = sorted(str(k) for k in data if k not in _POLYGON_FILE_KEYS)
     if unknown:
         raise InvalidInputError(

@@ -13,9 +13,11 @@ import pyarrow.parquet as pq
 
 from hardware.topdown import MASK_SIZE
 from sim_backend.errors import DatasetError
+from sim_backend.planar import TIPPED_RAD
 
 FORMAT = "pushbot-simpush"
-FORMAT_VERSION = 1
+#: 2: pushes on the tip stops (no push tips) and each push's largest tilt recorded.
+FORMAT_VERSION = 2
 
 
 def shard_relpath(shape_name: str, config_index: int) -> str:
@@ -51,6 +53,7 @@ def dataset_info(directory: Path) -> dict[str, Any]:
     shards = manifest.get("shards", {})
     translations: list[np.ndarray] = []
     rotations: list[np.ndarray] = []
+    tilts: list[np.ndarray] = []
     per_shape: dict[str, int] = {}
     for entry in shards.values():
         path = directory / entry["file"]
@@ -59,9 +62,11 @@ def dataset_info(directory: Path) -> dict[str, Any]:
         except (OSError, pa.ArrowInvalid) as err:
             raise DatasetError(f"{path}: unreadable shard ({err})") from err
         dx, dy, dth = (t.column(c).to_numpy() for c in ("dx", "dy", "dtheta"))
+        tilts.append(_max_tilts(path, len(dx)))
         translations.append(np.hypot(dx, dy))
         rotations.append(np.abs(dth))
         per_shape[entry["shape"]] = per_shape.get(entry["shape"], 0) + 1
+    tilt = np.concatenate(tilts) if tilts else np.zeros(0)
     trans = np.concatenate(translations) if translations else np.zeros(0)
     rot = np.concatenate(rotations) if rotations else np.zeros(0)
     size = sum(f.stat().st_size for f in directory.rglob("*") if f.is_file())
@@ -75,6 +80,17 @@ def dataset_info(directory: Path) -> dict[str, Any]:
         "configurations_per_shape": per_shape,
         "mean_translation_mm": float(trans.mean() * 1000) if trans.size else 0.0,
         "mean_rotation_deg": float(np.degrees(rot.mean())) if rot.size else 0.0,
+        # pushes that tilted the object past 10° (unknown in format 1: no tilt recorded)
+        "tipped_pushes": int(np.sum(tilt > TIPPED_RAD)) if not np.isnan(tilt).any() else None,
+        "max_tilt_deg": float(np.degrees(tilt.max())) if tilt.size and not np.isnan(tilt).any()
+        else None,
         "disk_bytes": int(size),
         "seed": manifest.get("seed"),
     }
+
+
+def _max_tilts(path: Path, rows: int) -> np.ndarray:
+    """A shard's recorded largest tilt of each push (rad); NaN where it was not recorded."""
+    if "max_tilt" not in pq.ParquetFile(path).schema_arrow.names:
+        return np.full(rows, np.nan)
+    return pq.read_table(path, columns=["max_tilt"]).column("max_tilt").to_numpy()

@@ -21,7 +21,7 @@ from sim_backend.config import SceneConfig
 from sim_backend.physics import PushWorld
 from sim_backend.planar import DATASET_SETTINGS, SimSettings
 from sim_backend.properties import ObjectProperties
-from sim_backend.shapes import get_shape
+from sim_backend.shapes import get_shape, load_polygon_file
 
 TABLE_RGBA = (0.55, 0.5, 0.45, 1.0)
 
@@ -31,9 +31,9 @@ class SimScene:
 
     def __init__(self, scene: SceneConfig, settings: SimSettings = DATASET_SETTINGS) -> None:
         try:
-            shape = get_shape(scene.shape)
+            shape = load_polygon_file(scene.polygon) if scene.polygon else get_shape(scene.shape)
         except InvalidInputError as exc:
-            raise ConfigError(f"scene.shape: {exc}") from None
+            raise ConfigError(f"scene.{'polygon' if scene.polygon else 'shape'}: {exc}") from None
         self.config = scene
         self.lock = threading.RLock()
         self.world = PushWorld(settings)

@@ -124,6 +124,7 @@ def simulate_shard(task: ShardTask) -> dict[str, np.ndarray | list]:
                 "inertia_ratio": props.inertia_ratio,
                 "contact_friction": props.contact_friction,
                 "surface_friction": props.surface_friction,
+                "max_tilt": out.max_tilt,
                 "mask": pack_mask(mask),
             }
             for name in COLUMNS:
@@ -167,6 +168,7 @@ COLUMNS: tuple[str, ...] = (
     "inertia_ratio",
     "contact_friction",
     "surface_friction",
+    "max_tilt",
     "mask",
 )
 _INT_COLUMNS = {"config": pa.int16(), "push": pa.int16()}

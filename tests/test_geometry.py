@@ -177,9 +177,10 @@ def test_validate_polygon_accepts_and_returns_float_array() -> None:
     np.testing.assert_array_equal(out, L_SHAPE)
 
 
-def test_validate_polygon_size_limits_are_inclusive() -> None:
-    validate_polygon("smallest", rect(0.06, 0.035))
-    validate_polygon("largest", rect(0.20, 0.17))
+def test_validate_polygon_takes_any_table_top_size() -> None:
+    validate_polygon("smallest", rect(0.01, 0.01))  # 1 cm²
+    validate_polygon("largest", rect(0.50, 0.30))
+    validate_polygon("long and thin", rect(0.30, 0.004))
 
 
 @pytest.mark.parametrize(
@@ -188,11 +189,9 @@ def test_validate_polygon_size_limits_are_inclusive() -> None:
         (BOW_TIE, "intersects itself"),
         ([[0.0, 0.0], [0.1, 0.0]], "at least 3 vertices"),
         (rect(0.1, 0.08)[::-1], "clockwise"),
-        (rect(0.30, 0.10), "out of range"),
-        (rect(0.21, 0.10), "out of range"),  # long side too long
-        (rect(0.10, 0.03), "out of range"),  # short side too short
-        (rect(0.05, 0.04), "out of range"),  # long side too short
-        (rect(0.19, 0.18), "out of range"),  # short side too long
+        (rect(0.51, 0.10), "huge: 51.0 cm long, over 50 cm"),
+        (rect(0.009, 0.009), "degenerate: area 0.81 cm² is under 1 cm²"),
+        (rect(0.10, 0.0009), "degenerate"),  # a sliver
         ([[0.0, 0.0], [0.1, 0.0], [np.nan, 0.05]], "non-finite"),
         ([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0]], "shape"),
         ([[0.0, 0.0], [0.1, 0.0], [0.1, 0.08], [0.0, 0.08], [0.0, 0.0]], "repeated vertex"),
@@ -211,8 +210,8 @@ def test_validate_polygon_refusals_name_the_reason(vertices: object, reason: str
 
 
 def test_validate_polygon_size_message_gives_cm() -> None:
-    with pytest.raises(InvalidPolygonError, match=r"10\.0 x 30\.0 cm"):
-        validate_polygon("big", rect(0.30, 0.10))
+    with pytest.raises(InvalidPolygonError, match=r"huge: 60\.0 cm long"):
+        validate_polygon("big", rect(0.60, 0.10))
 
 
 # --------------------------------------------------------------------------- convex split

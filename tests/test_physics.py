@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import shapely.geometry
 from shapely.geometry import Polygon
 
 from sim_backend.bullet import p
@@ -232,3 +233,71 @@ def test_sticking_pushes_follow_the_limit_surface_model():
         if abs(model) > 3.0:
             assert np.sign(sim) == np.sign(model)
             assert abs(sim) < 1.5 * abs(model) + 1.0
+
+
+def crescent(vertices: int = 47) -> np.ndarray:
+    """A concave crescent: a 6 cm disc less a 4.8 cm one 3 cm to its left, CCW."""
+    n_outer = vertices // 2 + 1
+    outer = np.linspace(math.radians(-122), math.radians(122), n_outer)
+    inner = np.linspace(math.radians(90), math.radians(-90), vertices - n_outer)
+    return np.vstack([0.06 * np.c_[np.cos(outer), np.sin(outer)],
+                      [-0.03, 0.0] + 0.048 * np.c_[np.cos(inner), np.sin(inner)]])  # fmt: skip
+
+
+def traced_outline(name: str, vertices: int = 200) -> np.ndarray:
+    """A library shape's outline as perception would trace it: rendered into a fine mask, its
+    pixel contour followed, `vertices` points along it (metres, CCW)."""
+    import cv2
+
+    from hardware.topdown import pixel_to_world
+
+    size, mpp = 600, 0.0004
+    mask = rasterize_polygon(get_shape(name).vertices, mpp, size)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    contour = max(contours, key=cv2.contourArea).reshape(-1, 2)
+    picked = contour[np.linspace(0, len(contour), vertices, endpoint=False).astype(int)]
+    outline = pixel_to_world(picked[:, ::-1].astype(float), mpp, size)
+    return outline if Polygon(outline).exterior.is_ccw else outline[::-1]
+
+
+def _surface_errors(world: PushWorld, outline: np.ndarray, samples: int = 60) -> np.ndarray:
+    """How far the collision surface is from the outline where the pusher meets it: the pusher
+    placed 2 mm off the outline at evenly spread points, its distance to the object as pybullet
+    finds it against the exact distance to the polygon (m)."""
+    from sim_backend.geometry import perimeter_points
+
+    r = world.settings.pusher_radius
+    points, inward = perimeter_points(outline, (np.arange(samples) + 0.5) / samples)
+    exterior = Polygon(outline).exterior
+    errors = []
+    for point, n in zip(points, inward, strict=True):
+        centre = point - n * (r + 0.002)
+        p.resetBasePositionAndOrientation(world.pusher, [*centre, world.push_height],
+                                          [0, 0, 0, 1], physicsClientId=world.client)  # fmt: skip
+        found = p.getClosestPoints(world.body, world.pusher, 0.02, physicsClientId=world.client)
+        exact = exterior.distance(shapely.geometry.Point(centre)) - r
+        errors.append(min(c[8] for c in found) - exact)
+    return np.array(errors)
+
+
+@pytest.mark.parametrize("outline", [crescent(47), traced_outline("star5_12", 200)],
+                         ids=["crescent-47", "traced-star-200"])  # fmt: skip
+def test_many_vertex_concave_outlines_simulate_as_drawn(world, outline):
+    """No limit on convex pieces (pybullet keeps only 16 shapes in a shape array): the 47-vertex
+    crescent needs more than 13 pieces, the traced star 200 vertices."""
+    from sim_backend.geometry import validate_polygon
+
+    outline = validate_polygon("outline", outline)
+    assert len(convex_split(outline)) > 13 or len(outline) >= 200
+    world.load_object(outline, props())
+    world.set_pose(np.zeros(3))
+    size, mpp = 200, 0.0008
+    drawn, rendered = rasterize_polygon(outline, mpp, size), _rendered_mask(world, size, mpp)
+    assert np.logical_and(rendered, drawn).sum() / np.logical_or(rendered, drawn).sum() > 0.95
+    assert np.abs(_surface_errors(world, outline)).max() < 0.0005  # the pieces, within 0.5 mm
+    # a push on the outer side, at the middle of the first edge
+    contact = outline[:2].mean(axis=0)
+    edge = outline[1] - outline[0]
+    normal = np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)  # inward for a CCW polygon
+    out = world.push_from_rest(0.0, contact, normal, 0.0, 0.03)
+    assert 0.005 < np.linalg.norm(out.delta[:2]) < 0.04 and not out.tipped

@@ -4,10 +4,12 @@ the pybullet stand-in with the shipped checkpoint."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from calibration.outline import mask_contour
 from hardware.errors import InvalidInputError
 from pushbot.model.affordance import AffordancePredictor
 from pushbot.planning.planner import (
@@ -16,12 +18,12 @@ from pushbot.planning.planner import (
     choose,
     costs,
     efficient_actions,
-    mask_contour,
 )
 from pushbot.planning.sim_table import SimTable
 from pushbot.planning.trial import collect_priors, run_trial
 from sim_backend.errors import SimulationError
 from sim_backend.geometry import rasterize_polygon
+from sim_backend.planar import DATASET_SETTINGS
 from sim_backend.properties import draw_configurations
 from sim_backend.shapes import get_shape
 
@@ -137,12 +139,19 @@ def test_every_planner_starts_from_the_same_priors_in_the_final_pose_frame():
 
 
 def test_an_object_that_tips_over_ends_the_trial(predictor):
+    """Without the tip stops this light object, its centre of mass near an edge, tips over."""
     shape = get_shape("rect_10x8")
     props = draw_configurations(shape.vertices, shape.name, 0)[0]  # light, CoM far off-centre
-    table = SimTable(shape.vertices, props, np.array([0.0, 0.0, 0.3]))
+    no_stops = replace(DATASET_SETTINGS, tip_stop_gap=None)
+    table = SimTable(shape.vertices, props, np.array([0.0, 0.0, 0.3]), no_stops)
     with pytest.raises(SimulationError, match="tipped over"):
         run_trial(table, predictor, np.array([-0.12, 0.27]), np.random.default_rng(3))
     assert table.tilt_deg() > 10
+    table.close()
+    # the dataset's setting: the same trial stays planar
+    table = SimTable(shape.vertices, props, np.array([0.0, 0.0, 0.3]))
+    result = run_trial(table, predictor, np.array([-0.12, 0.27]), np.random.default_rng(3))
+    assert not result.tipped and table.tilt_deg() < 10
     table.close()
 
 

@@ -242,15 +242,15 @@ def _write(tmp_path: Path, name: str, text: str) -> Path:
         ),
         (
             "big.yaml",
-            "name: big\nvertices: [[0, 0], [0.3, 0], [0.3, 0.1], [0, 0.1]]\n",
+            "name: big\nvertices: [[0, 0], [0.6, 0], [0.6, 0.1], [0, 0.1]]\n",
             InvalidPolygonError,
-            "out of range",
+            "huge",
         ),
         (
             "small.yaml",
-            "name: small\nvertices: [[0, 0], [0.03, 0], [0.03, 0.02], [0, 0.02]]\n",
+            "name: small\nvertices: [[0, 0], [0.009, 0], [0.009, 0.009], [0, 0.009]]\n",
             InvalidPolygonError,
-            "out of range",
+            "degenerate",
         ),
         (
             "missing.yaml",

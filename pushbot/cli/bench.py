@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from hardware.errors import InvalidInputError
+from hardware.files import strict_json
 from pushbot.cli.common import Formatter, Subparsers, add_group, check_positive
 
 
@@ -66,7 +66,7 @@ def _sim(args: argparse.Namespace) -> int:
         raise InvalidInputError("--pushes must be at least 4")
     result = run_bench(pushes=args.pushes)
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(strict_json(result))
         return 0
     print(f"pushes/s/core (dataset settings)   {result['pushes_per_s_per_core']:.1f}")
     print(f"pushes/s/core (naive 6 mm/s 240 Hz) {result['naive_pushes_per_s_per_core']:.1f}")
@@ -95,7 +95,7 @@ def _affordance(args: argparse.Namespace) -> int:
     check_positive(args.repeats, "--repeats")
     result = run_bench(args.checkpoint, repeats=args.repeats)
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(strict_json(result))
         return 0
     print(f"model {result['model']}, {result['actions']} actions from {result['priors']} priors")
     print(f"one map (batched)    {result['ms_per_map']:.1f} ms (target {result['target_ms']:.0f})")
@@ -111,7 +111,7 @@ def _perception(args: argparse.Namespace) -> int:
         raise InvalidInputError("--repeats must be at least 3")
     result = run_bench(args.repeats)
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(strict_json(result))
         return 0
     print(f"pushbot perception      {result['ms_per_frame']:.1f} ms/frame ({result['frame']})")
     print(f"  with the plane given  {result['ms_per_frame_plane_known']:.1f} ms/frame")
@@ -127,7 +127,7 @@ def _planner(args: argparse.Namespace) -> int:
         raise InvalidInputError("--repeats must be at least 10")
     result = run_bench(args.repeats)
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(strict_json(result))
     else:
         print(f"one planning decision  {result['ms_per_decision']:.3f} ms (target <= 20 ms)")
         print(f"the affordance map     {result['ms_map_once']:.1f} ms, once per object "

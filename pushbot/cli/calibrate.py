@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 import glob
-import json
 from pathlib import Path
 
 from hardware.errors import InvalidInputError
+from hardware.files import strict_json
 from pushbot.cli.common import Formatter, Subparsers, add_group
 
 
@@ -86,7 +86,7 @@ def _calibrate_intrinsics(args: argparse.Namespace) -> int:
     save_intrinsics(args.out, result.calibration(board))
     report = result.report() | {"out": str(args.out)}
     if args.json:
-        print(json.dumps(report, indent=2))
+        print(strict_json(report))
         return 0
     k = result.intrinsics
     print(f"{len(result.per_image_px)} images used, {len(result.rejected)} rejected; "
@@ -108,7 +108,7 @@ def _handeye(args: argparse.Namespace) -> int:
     report = run_handeye(args.config, args.out, args.board, args.poses, args.seed, args.method,
                          args.board_thickness, args.intrinsics, progress=not args.json)  # fmt: skip
     if args.json:
-        print(json.dumps(report, indent=2))
+        print(strict_json(report))
         return 0
     setup, r, skipped = report["setup"], report["residuals"], report["skipped"]
     frame_name = next(k for k in report if k.startswith("T_"))

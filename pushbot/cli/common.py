@@ -4,12 +4,11 @@ checks, and writing a report."""
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
 from hardware.errors import InvalidInputError
-from hardware.files import atomic_write_text
+from hardware.files import atomic_write_text, strict_json
 
 #: A user mistake: one line on stderr.
 EXIT_USAGE = 2
@@ -59,4 +58,4 @@ def write_report(path: Path, text: str) -> None:
 
 
 def write_json(path: Path, document: Any) -> None:
-    write_report(path, json.dumps(document, indent=2))
+    write_report(path, strict_json(document))

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from hardware.errors import InvalidInputError
+from hardware.files import strict_json
 from pushbot.cli.common import Formatter, Subparsers, add_group
 
 
@@ -72,7 +72,7 @@ def _info(args: argparse.Namespace) -> int:
 
     info = dataset_info(args.directory)
     if args.json:
-        print(json.dumps(info, indent=2))
+        print(strict_json(info))
         return 0
     print(f"dataset          {info['directory']}")
     print(f"pushes           {info['pushes']}")
@@ -83,5 +83,10 @@ def _info(args: argparse.Namespace) -> int:
     print(f"configurations   {info['configurations']}")
     print(f"mean |transl.|   {info['mean_translation_mm']:.2f} mm")
     print(f"mean |rotation|  {info['mean_rotation_deg']:.2f} deg")
+    if info["tipped_pushes"] is None:
+        print("tipped pushes    unknown (a format-1 dataset records no tilt)")
+    else:
+        print(f"tipped pushes    {info['tipped_pushes']} (largest tilt "
+              f"{info['max_tilt_deg'] or 0:.1f}°; over 10° counts as tipped)")  # fmt: skip
     print(f"disk size        {info['disk_bytes'] / 1e6:.2f} MB")
     return 0

@@ -4,10 +4,10 @@ same tuples or trials."""
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from hardware.errors import InvalidInputError
+from hardware.files import strict_json
 from pushbot.cli.common import (
     Formatter,
     Subparsers,
@@ -61,6 +61,25 @@ def register(groups: Subparsers) -> None:
     perception.add_argument("--json", action="store_true")
     perception.set_defaults(run=_perception)
 
+    tip = cmds.add_parser(
+        "tipping",
+        help="how often SimPush pushes tip the object, with and without the tip stops",
+        formatter_class=Formatter,
+        description="Samples the SimPush protocol (every library shape x --configs of its 200 "
+        "configurations x --pushes of its 180 pushes) and simulates each push twice: with the "
+        "dataset's settings and without their tip stops. Reports the pushes that tilted the "
+        "object past 10° (tipped), the largest tilt, and how much the stops changed the outcome "
+        "of the pushes that did not tip (docs/simulator.md).",
+        epilog="example:\n  pushbot evaluate tipping --configs 3 --pushes 10 --workers 2 "
+        "--json benchmarks/tipping.json",
+    )
+    tip.add_argument("--configs", type=int, default=3, help="configurations per shape")
+    tip.add_argument("--pushes", type=int, default=10, help="pushes per configuration")
+    tip.add_argument("--seed", type=int, default=7, help="for the sample")
+    tip.add_argument("--workers", type=int, default=1)
+    tip.add_argument("--json", type=Path, dest="json_out", help="write the report here")
+    tip.set_defaults(run=_tipping)
+
     plan = cmds.add_parser(
         "planning",
         help="Table 7: push objects to targets 300 mm away, every planner on the same trials",
@@ -107,7 +126,7 @@ def _prediction(args: argparse.Namespace) -> int:
     )  # fmt: skip
     table = markdown_table(report)
     if args.json:
-        write_report(args.json, json.dumps(report, indent=2) + "\n")
+        write_report(args.json, strict_json(report) + "\n")
     if args.markdown:
         write_report(args.markdown, table)
     print(table, end="")
@@ -119,7 +138,7 @@ def _perception(args: argparse.Namespace) -> int:
 
     result = evaluate_perception(args.data or DEFAULT_DATA)
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(strict_json(result))
         return 0
     intr, masks = result["intrinsics"], result["masks"]
     errors = ", ".join(f"{k} {v:.3f}%" for k, v in intr["error_percent"].items())
@@ -173,4 +192,23 @@ def _planning(args: argparse.Namespace) -> int:
         args.plot.parent.mkdir(parents=True, exist_ok=True)
         movement_plot(report, args.plot)
     print(markdown_table(report), end="")
+    return 0
+
+
+def _tipping(args: argparse.Namespace) -> int:
+    from pushbot.eval.tipping import evaluate_tipping
+
+    if not (1 <= args.configs <= 200 and 1 <= args.pushes <= 180 and args.workers >= 1):
+        raise InvalidInputError("needs 1 <= --configs <= 200, 1 <= --pushes <= 180, --workers >= 1")
+    report = evaluate_tipping(args.configs, args.pushes, args.seed, args.workers)
+    if args.json_out:
+        write_json(args.json_out, report)
+    n = report["protocol"]["pushes"]
+    for name, v in report["variants"].items():
+        print(f"{name:9s} tipped {v['tipped']} of {n} pushes, largest tilt "
+              f"{v['max_tilt_deg']:.1f}°, median {v['median_tilt_deg']:.2f}°")  # fmt: skip
+    for part, c in report["change_of_untipped_outcomes"].items():
+        if c["pushes"]:
+            print(f"stops' change ({part}, {c['pushes']} pushes): median {c['median_mm']:.2f} mm "
+                  f"{c['median_deg']:.2f}°, mean {c['mean_mm']:.2f} mm {c['mean_deg']:.2f}°")
     return 0

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
+from hardware.files import strict_json
 from pushbot.cli.common import Formatter, Subparsers
 
 
@@ -58,7 +58,7 @@ def _check(args: argparse.Namespace) -> int:
 
     report = check_report(args.config, move=args.move)
     if args.json:
-        print(json.dumps(report, indent=2))
+        print(strict_json(report))
         return 0
     cam, pusher = report["camera"], report["pusher"]
     depth = cam["depth"]
@@ -80,7 +80,7 @@ def _move(args: argparse.Namespace) -> int:
     report = move_tool(args.config, tuple(args.to), args.yaw, args.speed)
     reached = report["tool_pose"]
     if args.json:
-        print(json.dumps(report, indent=2))
+        print(strict_json(report))
     else:
         print(f"moved: tool at ({reached['x_m']:.4f}, {reached['y_m']:.4f}, "
               f"{reached['z_m']:.4f}) m, yaw {reached['yaw_deg']:.1f}°")  # fmt: skip

@@ -51,7 +51,11 @@ def register(groups: Subparsers) -> None:
     )
     demo.add_argument("--headless", action="store_true", help="no web UI; a summary table")
     demo.add_argument("--seed", type=int, default=0, help="object, properties, start, pushes")
-    demo.add_argument("--object", help="a shape of the library (default: a random test shape)")
+    which = demo.add_mutually_exclusive_group()
+    which.add_argument("--object", help="a shape of the library (default: a random test shape)")
+    which.add_argument("--polygon", type=Path,
+                       help="a polygon file's object instead, e.g. the object.json of pushbot "
+                       "perceive: a real object's twin")  # fmt: skip
     demo.add_argument("--target", help="X,Y in the table frame, m (default: 30 cm away)")
     demo.add_argument("--record", type=Path, help="the .rrd to write (default OUT/demo.rrd)")
     demo.add_argument("--out", type=Path, help="the run directory (default runs/demo-SEED)")
@@ -83,6 +87,7 @@ def _demo(args: argparse.Namespace) -> int:
 
     check_seed(args.seed)
     request = DemoRequest(headless=args.headless, seed=args.seed, object=args.object,
+                          polygon=args.polygon,
                           target=args.target, record=args.record, out=args.out, host=args.host,
                           port=args.port, token=args.token, exit_when_done=args.exit,
                           json_out=args.json_out)  # fmt: skip

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
+from hardware.files import strict_json
 from pushbot.cli.common import Formatter, Subparsers
 
 
@@ -51,7 +51,7 @@ def _perceive(args: argparse.Namespace) -> int:
         args.workspace, args.min_height, args.previous,
     )  # fmt: skip
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(strict_json(summary))
     else:
         pose = summary["pose"]
         print(f"object at x {pose['x_m']:.4f} m, y {pose['y_m']:.4f} m, θ {pose['theta_deg']:.1f}° "

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from hardware.errors import InvalidInputError
+from hardware.files import strict_json
 from pushbot.cli.common import Formatter, Subparsers, check_pushes, check_seed, write_json
 
 
@@ -132,7 +132,7 @@ def _review(args: argparse.Namespace) -> int:
     rows = read_summary(args.recording)  # also refuses a missing or broken file
     if args.summary:
         if args.json:
-            print(json.dumps(rows, indent=2))
+            print(strict_json(rows))
         else:
             print(summary_table(rows))
             print(f"{len(rows)} pushes in {args.recording}")

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
+from hardware.files import strict_json
 from pushbot.cli.common import Formatter, Subparsers, add_group
 
 
@@ -62,7 +62,7 @@ def _push(args: argparse.Namespace) -> int:
     )
     result = outcome_json(shape, props, simulate_push(shape, props, request))
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(strict_json(result))
     else:
         d = result["delta"]
         print(

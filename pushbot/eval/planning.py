@@ -87,8 +87,10 @@ def _run(args: tuple[Protocol, tuple[int, int, int]]) -> dict[str, Any]:
                                 "final_distance_m": result.final_distance_m,
                                 "tipped_while_planning": result.tipped,
                                 "tipped": False}  # fmt: skip
-        except SimulationError:  # during the priors: the same for every planner, excluded
-            results[planner] = {"tipped": True}
+        except SimulationError:  # tipped during the priors: a failed trial for every planner
+            results[planner] = {"success": False, "pushes": protocol.config.max_steps,
+                                "movement": None, "final_distance_m": None,
+                                "tipped_while_planning": False, "tipped": True}  # fmt: skip
         finally:
             table.close()
     return {"object": shape.name, "config": c, "target": t, "results": results}
@@ -121,20 +123,22 @@ def _bar(iterable: Any, total: int, enabled: bool) -> Any:
 
 
 def _stats(entries: Sequence[dict[str, Any]], max_steps: int) -> dict[str, Any]:
-    valid = [e for e in entries if not e["tipped"]]
-    if not valid:
-        nan = float("nan")
-        return {"success_rate": nan, "mean_pushes": nan, "std_pushes": nan,
-                "mean_accumulated_movement_m": nan, "trials": 0,
-                "tipped": len(entries)}  # fmt: skip
-    pushes = [e["pushes"] if e["success"] else max_steps for e in valid]
+    """Success rate and pushes over every trial: one whose object tipped (during the priors or
+    the planner's pushes) is a failure, and a failure counts `max_steps` pushes. The movement is
+    averaged over the trials that have one (not those tipped during the priors). No trial:
+    None (null in JSON) for every figure."""
+    if not entries:
+        return {"success_rate": None, "mean_pushes": None, "std_pushes": None,
+                "mean_accumulated_movement_m": None, "trials": 0, "tipped": 0}  # fmt: skip
+    pushes = [e["pushes"] if e["success"] else max_steps for e in entries]
+    movements = [e["movement"] for e in entries if e["movement"] is not None]
     return {
-        "success_rate": float(np.mean([e["success"] for e in valid])),
+        "success_rate": float(np.mean([bool(e["success"]) for e in entries])),
         "mean_pushes": float(np.mean(pushes)),
         "std_pushes": float(np.std(pushes)),
-        "mean_accumulated_movement_m": float(np.mean([e["movement"] for e in valid])),
-        "trials": len(valid),
-        "tipped": len(entries) - len(valid),
+        "mean_accumulated_movement_m": float(np.mean(movements)) if movements else None,
+        "trials": len(entries),
+        "tipped": sum(bool(e["tipped"] or e.get("tipped_while_planning")) for e in entries),
     }
 
 
@@ -149,7 +153,7 @@ def aggregate(rows: Sequence[dict[str, Any]], protocol: Protocol) -> dict[str, A
         }
         planners[name] = _stats(entries, max_steps) | {
             "per_object": per_object,
-            "movements_m": [e["movement"] for e in entries if not e["tipped"]],
+            "movements_m": [e["movement"] for e in entries if e["movement"] is not None],
         }
     return {
         "planners": planners,
@@ -181,6 +185,9 @@ def markdown_table(report: dict[str, Any]) -> str:
                 if obj == "all"
                 else report["planners"][name]["per_object"][obj]
             )
+            if s["trials"] == 0:
+                cells += ["-", "-"]
+                continue
             cells += [
                 f"{s['mean_pushes']:.1f} ± {s['std_pushes']:.1f}",
                 f"{s['success_rate'] * 100:.0f}%",

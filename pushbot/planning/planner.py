@@ -11,12 +11,9 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-import cv2
 import numpy as np
-from shapely.geometry import Polygon
 
-from hardware.errors import InvalidInputError
-from hardware.topdown import pixel_to_world
+from calibration.outline import mask_contour
 from pushbot.model.affordance import AffordancePredictor, representative_actions
 
 PlannerKind = Literal["proposed", "baseline"]
@@ -42,31 +39,6 @@ DEFAULT_CONFIG = PlannerConfig()
 def rotation(theta: float) -> np.ndarray:
     c, s = math.cos(theta), math.sin(theta)
     return np.array([[c, -s], [s, c]])
-
-
-def mask_contour(
-    mask: np.ndarray, metres_per_pixel: float, centre: tuple[float, float]
-) -> np.ndarray:
-    """The mask's outline as a counter-clockwise polygon in the table frame (m)."""
-    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    if not contours:
-        raise InvalidInputError("the object mask is empty")
-    outline = max(contours, key=cv2.contourArea)
-    outline = cv2.approxPolyDP(outline, 1.0, True).reshape(-1, 2)  # (col, row), 1 px tolerance
-    if len(outline) < 3:
-        raise InvalidInputError("the object mask is too small for an outline")
-    polygon = pixel_to_world(
-        outline[:, ::-1].astype(float), metres_per_pixel, mask.shape[0], centre
-    )
-    # the outline runs through the boundary pixels' centres: the object's edge is half a pixel
-    # further out (otherwise pushes would start up to ~2 mm inside it)
-    grown = Polygon(polygon).buffer(metres_per_pixel / 2, join_style="mitre", mitre_limit=2.0)
-    if isinstance(grown, Polygon) and not grown.is_empty:
-        polygon = np.asarray(grown.exterior.coords)[:-1]
-    x, y = polygon[:, 0], polygon[:, 1]
-    if np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) < 0:  # clockwise: reverse
-        polygon = polygon[::-1]
-    return polygon
 
 
 @dataclass

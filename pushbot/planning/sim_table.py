@@ -11,24 +11,26 @@ from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
 from pushbot.model.representation import centroid_displacement
 from pushbot.planning.planner import AffordanceMap, rotation
 from pushbot.planning.trial import PUSH_LENGTH_M, View
-from sim_backend.bullet import p
 from sim_backend.errors import SimulationError
 from sim_backend.geometry import rasterize_polygon, transform_points
 from sim_backend.physics import PushWorld
-from sim_backend.planar import DATASET_SETTINGS
+from sim_backend.planar import DATASET_SETTINGS, SimSettings
 from sim_backend.properties import ObjectProperties
-
-#: A simulated object tilted more than this has tipped over.
-MAX_TILT_DEG = 10.0
 
 
 class SimTable:
     """The dataset's push physics with exact masks (perfect perception)."""
 
-    def __init__(self, vertices: np.ndarray, props: ObjectProperties, pose: np.ndarray) -> None:
+    def __init__(
+        self,
+        vertices: np.ndarray,
+        props: ObjectProperties,
+        pose: np.ndarray,
+        settings: SimSettings = DATASET_SETTINGS,
+    ) -> None:
         self.vertices = np.asarray(vertices, dtype=float)
-        self.props = props
-        self.world = PushWorld(DATASET_SETTINGS)
+        self.props, self.settings = props, settings
+        self.world = PushWorld(settings)
         self.world.load_object(self.vertices, props)
         self.world.set_pose(np.asarray(pose, dtype=float))
         self.world.settle()
@@ -47,19 +49,16 @@ class SimTable:
     def push(self, contact: np.ndarray, normal: np.ndarray, angle: float, length: float) -> None:
         pose = self.world.pose()
         R_back = rotation(-float(pose[2]))
-        self.world.push(R_back @ (contact - pose[:2]), R_back @ normal, angle, length)
-        tilt = self.tilt_deg()
-        if tilt > MAX_TILT_DEG:
+        out = self.world.push(R_back @ (contact - pose[:2]), R_back @ normal, angle, length)
+        if out.tipped:
             raise SimulationError(
-                f"the object tipped over ({tilt:.0f}° from flat): planar pushing no longer holds"
+                f"the object tipped over ({math.degrees(out.max_tilt):.0f}° from flat): planar "
+                "pushing no longer holds"
             )
 
     def tilt_deg(self) -> float:
-        """How far the object's top is from facing up."""
-        w = self.world
-        _, quaternion = p.getBasePositionAndOrientation(w.body, physicsClientId=w.client)
-        up = np.array(p.getMatrixFromQuaternion(quaternion)).reshape(3, 3)[:, 2]
-        return math.degrees(math.acos(max(-1.0, min(1.0, float(up[2])))))
+        """How far the object's top is from facing up now."""
+        return math.degrees(self.world.tilt())
 
     def true_outcomes(self, amap: AffordanceMap, view: View) -> np.ndarray:
         """What each of the map's actions really does (the oracle): centroid motion in the
@@ -67,7 +66,7 @@ class SimTable:
         pose = self.world.pose()
         offset = rotation(-float(pose[2])) @ (view.pose[:2] - pose[:2])  # centroid, object frame
         outcomes = []
-        with PushWorld(DATASET_SETTINGS) as world:
+        with PushWorld(self.settings) as world:
             world.load_object(self.vertices, self.props)
             for i in range(len(amap.angles)):
                 out = world.push_from_rest(

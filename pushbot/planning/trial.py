@@ -14,6 +14,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from calibration.outline import mask_contour
 from hardware.errors import InvalidInputError
 from hardware.topdown import METRES_PER_PIXEL
 from pushbot.model.affordance import AffordancePredictor, make_actions
@@ -26,7 +27,6 @@ from pushbot.planning.planner import (
     build_map,
     choose,
     costs,
-    mask_contour,
     rotation,
     set_outcomes,
 )

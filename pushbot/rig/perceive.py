@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from hardware.errors import InvalidInputError
-from hardware.files import current_umask
+from hardware.files import current_umask, strict_json
 
 PERCEIVE_OUTPUTS = ("mask_topdown.png", "mask_image.png", "object.json", "overlay.png")
 
@@ -37,6 +37,7 @@ def perceive_files(
     import cv2
 
     from calibration.files import load_intrinsics, load_pose
+    from calibration.outline import object_outline
     from calibration.perception import PerceptionConfig, perceive
     from calibration.tracking import RotationTracker
     from hardware.types import Intrinsics
@@ -79,16 +80,28 @@ def perceive_files(
         tracker.update(previous_mask, previous_theta)
         result.pose[2] = tracker.update(result.mask_topdown, float(result.pose[2]))
         result.stats["registration_overlap"] = tracker.last_overlap
-    summary = result.summary() | {"workspace_m": list(workspace)}
+    outline = object_outline(result.mask_topdown, result.metres_per_pixel, result.centre,
+                             result.pose)  # fmt: skip
+    summary = result.summary() | {
+        "workspace_m": list(workspace),
+        # the object's twin: `pushbot sim push --polygon object.json` and the like take it
+        "outline": {"name": twin_name(out), "frame": "object", "vertices": outline.tolist()},
+    }
     outputs = {
         "mask_topdown.png": lambda p: cv2.imwrite(p, result.mask_topdown * 255),
         "mask_image.png": lambda p: cv2.imwrite(p, result.mask_image),
-        "object.json": lambda p: Path(p).write_text(json.dumps(summary, indent=2)),
+        "object.json": lambda p: Path(p).write_text(strict_json(summary)),
     }
     if colour is not None:
         outputs["overlay.png"] = lambda p: cv2.imwrite(p, _overlay(colour, result.mask_image))
     _write_all(out, outputs)
     return summary, result.area_m2
+
+
+def twin_name(out: Path) -> str:
+    """The perceived object's name for its twin: its output folder's."""
+    name = Path(out).resolve().name
+    return name if name else "perceived"
 
 
 def _load_depth(path: Path) -> np.ndarray:

@@ -10,8 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from calibration.outline import mask_contour
 from hardware.topdown import METRES_PER_PIXEL
-from pushbot.planning.planner import AffordanceMap, mask_contour, rotation
+from pushbot.planning.planner import AffordanceMap, rotation
 
 #: Drawn just above the table so it is not hidden in it.
 LIFT_M = 0.002

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from hardware.errors import InvalidInputError
-from hardware.files import atomic_write, atomic_write_bytes
+from hardware.files import atomic_write, atomic_write_bytes, strict_json
 
 META_FILE = "session.json"
 LOG_FILE = "pushes.jsonl"
@@ -65,7 +65,7 @@ class SessionLog:
                                         "with --resume or choose another directory")  # fmt: skip
             self.directory.mkdir(parents=True, exist_ok=True)
             self.meta = _jsonable(meta)
-            _write_whole(meta_path, json.dumps(self.meta, indent=2).encode())
+            _write_whole(meta_path, strict_json(self.meta).encode())
         (self.directory / VIEWS_DIR).mkdir(exist_ok=True)
         self.log_path = self.directory / LOG_FILE
         self._records = self._read_records()
@@ -116,7 +116,7 @@ class SessionLog:
         """Add one record and make it durable before returning."""
         record = _jsonable(record)
         with open(self.log_path, "ab") as f:
-            f.write(json.dumps(record).encode() + b"\n")
+            f.write(strict_json(record, indent=None).encode() + b"\n")
             f.flush()
             os.fsync(f.fileno())
         self._records.append(record)
