@@ -74,6 +74,16 @@ def test_bench_affordance_times_a_500_action_map(tiny_checkpoint: Path) -> None:
     assert result["ms_per_map"] > 0 and result["ms_per_map_one_at_a_time"] > result["ms_per_map"]
 
 
+def test_reports_name_the_shipped_checkpoint_inside_the_repository() -> None:
+    """A committed benchmark must not carry this machine's absolute paths."""
+    from pushbot.model.checkpoint import checkpoint_label
+
+    assert checkpoint_label(None) == "pushbot/checkpoints/anp.pt"
+    assert checkpoint_label(Path("/elsewhere/model.pt")) == "/elsewhere/model.pt"
+    committed = json.loads((Path(__file__).parents[1] / "benchmarks/affordance.json").read_text())
+    assert not Path(committed["checkpoint"]).is_absolute()
+
+
 def test_polygon_file_shapes_count_as_test_shapes(tmp_path: Path) -> None:
     from sim_backend.shapes import load_polygon_file
     from sim_backend.simpush import GenerationPlan, generate

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from pushbot.model.affordance import AffordancePredictor, make_actions, representative_actions
-from pushbot.model.checkpoint import load_checkpoint, shipped_checkpoint
+from pushbot.model.checkpoint import checkpoint_label, load_checkpoint
 from pushbot.model.representation import centroid_displacement, mask_centroid
 from sim_backend.geometry import perimeter_points, rasterize_polygon, transform_points
 from sim_backend.physics import PushWorld
@@ -68,7 +68,7 @@ def run_bench(checkpoint: Path | None = None, repeats: int = 20, seed: int = 0) 
     single = time.perf_counter() - t0
     ms = float(np.median(times) * 1000.0)
     return {
-        "checkpoint": str(checkpoint or shipped_checkpoint()),
+        "checkpoint": checkpoint_label(checkpoint),
         "model": predictor.loaded.name,
         "shape": BENCH_SHAPE,
         "actions": len(actions),

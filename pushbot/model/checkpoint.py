@@ -34,6 +34,17 @@ def shipped_checkpoint() -> Path:
     return Path(str(resources.files("pushbot") / "checkpoints" / SHIPPED_NAME))
 
 
+def checkpoint_label(path: Path | None) -> str:
+    """How a report names a checkpoint: relative to the repository when it lies inside it (the
+    shipped one: `pushbot/checkpoints/anp.pt`), otherwise as given, never this machine's root."""
+    path = Path(path) if path is not None else shipped_checkpoint()
+    root = Path(__file__).resolve().parents[2]
+    try:
+        return path.resolve().relative_to(root).as_posix()
+    except ValueError:
+        return str(path)
+
+
 @dataclass(frozen=True)
 class Normalisation:
     """Scales that bring outcomes to about unit size for the networks."""
