@@ -316,7 +316,7 @@ class PushWorld:
 
     def tilt(self) -> float:
         """The angle between the object's up axis and the vertical now (rad)."""
-        return math.acos(max(-1.0, min(1.0, self.up_z())))
+        return _tilt(self.up_z())
 
     def com(self) -> np.ndarray:
         com, _ = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
@@ -405,7 +405,7 @@ class PushWorld:
             pusher_end=end,
             com_before=com0,
             com_after=self.com(),
-            max_tilt=math.acos(max(-1.0, min(1.0, up_z))),
+            max_tilt=_tilt(up_z),
         )
 
     def push_from_rest(
@@ -466,6 +466,11 @@ def collision_pieces(vertices: np.ndarray, margin: float = MESH_MARGIN) -> list[
         ring = np.asarray(part.simplify(1e-6).exterior.coords)[:-1]
         pieces += convex_split(ring if Polygon(ring).exterior.is_ccw else ring[::-1])
     return pieces
+
+
+def _tilt(up_z: float) -> float:
+    """The angle from the vertical of an axis whose vertical component is `up_z` (rad)."""
+    return math.acos(max(-1.0, min(1.0, up_z)))
 
 
 def _write_prisms_obj(path: Path, prisms: list[tuple[np.ndarray, float, float]]) -> None:

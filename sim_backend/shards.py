@@ -58,15 +58,18 @@ def dataset_info(directory: Path) -> dict[str, Any]:
     for entry in shards.values():
         path = directory / entry["file"]
         try:
-            t = pq.read_table(path, columns=["dx", "dy", "dtheta"])
+            shard = pq.ParquetFile(path)
+            recorded = "max_tilt" in shard.schema_arrow.names  # format 2 on
+            t = shard.read(columns=["dx", "dy", "dtheta"] + (["max_tilt"] if recorded else []))
         except (OSError, pa.ArrowInvalid) as err:
             raise DatasetError(f"{path}: unreadable shard ({err})") from err
         dx, dy, dth = (t.column(c).to_numpy() for c in ("dx", "dy", "dtheta"))
-        tilts.append(_max_tilts(path, len(dx)))
+        tilts.append(t.column("max_tilt").to_numpy() if recorded else np.full(len(dx), np.nan))
         translations.append(np.hypot(dx, dy))
         rotations.append(np.abs(dth))
         per_shape[entry["shape"]] = per_shape.get(entry["shape"], 0) + 1
     tilt = np.concatenate(tilts) if tilts else np.zeros(0)
+    known = not np.isnan(tilt).any()  # no tilt is recorded in format 1
     trans = np.concatenate(translations) if translations else np.zeros(0)
     rot = np.concatenate(rotations) if rotations else np.zeros(0)
     size = sum(f.stat().st_size for f in directory.rglob("*") if f.is_file())
@@ -80,17 +83,10 @@ def dataset_info(directory: Path) -> dict[str, Any]:
         "configurations_per_shape": per_shape,
         "mean_translation_mm": float(trans.mean() * 1000) if trans.size else 0.0,
         "mean_rotation_deg": float(np.degrees(rot.mean())) if rot.size else 0.0,
-        # pushes that tilted the object past 10° (unknown in format 1: no tilt recorded)
-        "tipped_pushes": int(np.sum(tilt > TIPPED_RAD)) if not np.isnan(tilt).any() else None,
-        "max_tilt_deg": float(np.degrees(tilt.max())) if tilt.size and not np.isnan(tilt).any()
-        else None,
+        # pushes that tilted the object past 10° (None: unknown)
+        "tipped_pushes": int(np.sum(tilt > TIPPED_RAD)) if known else None,
+        "max_tilt_deg": float(np.degrees(tilt.max())) if known and tilt.size else None,
         "disk_bytes": int(size),
         "seed": manifest.get("seed"),
     }
 
-
-def _max_tilts(path: Path, rows: int) -> np.ndarray:
-    """A shard's recorded largest tilt of each push (rad); NaN where it was not recorded."""
-    if "max_tilt" not in pq.ParquetFile(path).schema_arrow.names:
-        return np.full(rows, np.nan)
-    return pq.read_table(path, columns=["max_tilt"]).column("max_tilt").to_numpy()

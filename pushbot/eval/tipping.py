@@ -24,8 +24,8 @@ def _settings(variant: str) -> SimSettings:
 
 
 def sample(shapes: list[Shape], configs: int, pushes: int, seed: int) -> list[tuple[Any, ...]]:
-    """(shape, configuration index, push index) triples: `configs` of each shape's 200
-    configurations and `pushes` of each one's 180 SimPush pushes, drawn with `seed`."""
+    """(shape, configuration index, [(push index, contact fraction, angle)]): `configs` of each
+    shape's 200 configurations and `pushes` of each one's 180 SimPush pushes, drawn with `seed`."""
     from sim_backend.simpush import push_plan
 
     chosen = []
@@ -33,28 +33,26 @@ def sample(shapes: list[Shape], configs: int, pushes: int, seed: int) -> list[tu
         rng = np.random.default_rng(shape_seed(seed, shape.name))
         for c in rng.choice(200, configs, replace=False):
             plan = push_plan(shape, np.random.default_rng(shape_seed(0, f"{shape.name}/{c}")))
-            for k in np.random.default_rng(int(c)).choice(len(plan), pushes, replace=False):
-                chosen.append((shape, int(c), int(k)))
+            picked = np.random.default_rng(int(c)).choice(len(plan), pushes, replace=False)
+            chosen.append((shape, int(c), [(int(k), *plan[k]) for k in picked]))
     return chosen
 
 
-def _run(task: tuple[Shape, int, list[int]]) -> list[dict[str, Any]]:
+def _run(task: tuple[Shape, int, list[tuple[int, float, float]]]) -> list[dict[str, Any]]:
     """Every variant on one (shape, configuration)'s chosen pushes."""
     from sim_backend.physics import PushWorld, support_centres
-    from sim_backend.simpush import PUSH_LENGTH_M, push_plan
+    from sim_backend.simpush import PUSH_LENGTH_M
 
     shape, c, pushes = task
     props = draw_configurations(shape.vertices, shape.name, 0)[c]
-    plan = push_plan(shape, np.random.default_rng(shape_seed(0, f"{shape.name}/{c}")))
     spheres = MultiPoint(support_centres(shape.vertices, DATASET_SETTINGS.support_points))
     on_supports = spheres.convex_hull.contains(Point(props.com_x, props.com_y))
     rows = [{"shape": shape.name, "config": c, "push": k, "com_on_supports": on_supports}
-            for k in pushes]  # fmt: skip
+            for k, _, _ in pushes]  # fmt: skip
     for variant in VARIANTS:
         with PushWorld(_settings(variant)) as world:
             world.load_object(shape.vertices, props)
-            for row, k in zip(rows, pushes, strict=True):
-                s, angle = plan[k]
+            for row, (_, s, angle) in zip(rows, pushes, strict=True):
                 contact, normal = perimeter_point(shape.vertices, s)
                 out = world.push_from_rest(props.initial_yaw, contact, normal, angle,
                                            PUSH_LENGTH_M)  # fmt: skip
@@ -67,11 +65,7 @@ def evaluate_tipping(
 ) -> dict[str, Any]:
     """Tipped pushes per variant over the sample, and the stops' change of the outcomes."""
     shapes = list(load_library().values())
-    grouped: dict[tuple[str, int], list[int]] = {}
-    by_name = {s.name: s for s in shapes}
-    for shape, c, k in sample(shapes, configs, pushes, seed):
-        grouped.setdefault((shape.name, c), []).append(k)
-    tasks = [(by_name[name], c, ks) for (name, c), ks in grouped.items()]
+    tasks = sample(shapes, configs, pushes, seed)
     rows: list[dict[str, Any]] = []
     bar = None
     if progress:
