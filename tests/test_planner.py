@@ -18,6 +18,9 @@ from pushbot.planning.planner import (
     choose,
     costs,
     efficient_actions,
+    rotate_std,
+    rotation,
+    set_outcomes,
 )
 from pushbot.planning.sim_table import SimTable
 from pushbot.planning.trial import collect_priors, run_trial
@@ -54,6 +57,24 @@ def test_cost_is_eq_6_with_eqs_7_to_9():
     baseline = costs(amap, pose, target, "baseline")
     assert baseline == pytest.approx(np.linalg.norm(target - v_p, axis=1) / mean_translation)
     assert int(np.argmin(phi)) == 0  # pushing straight at the target, without turning, wins
+
+
+def test_a_rotated_std_is_that_of_the_rotated_gaussian():
+    # σ = (1, 1) is isotropic: any rotation leaves it (1, 1); the old code gave √2 and 0
+    assert np.allclose(rotate_std(np.array([1.0, 1.0]), rotation(math.pi / 4)), [1.0, 1.0])
+    # σ = (1, 0) at 45°: half the variance on each axis
+    assert np.allclose(rotate_std(np.array([1.0, 0.0]), rotation(math.pi / 4)), [0.5**0.5] * 2)
+    # against samples of a rotated diagonal Gaussian
+    rng = np.random.default_rng(0)
+    R = rotation(0.7)
+    samples = (rng.normal(size=(200_000, 2)) * [0.02, 0.005]) @ R.T
+    assert np.allclose(rotate_std(np.array([0.02, 0.005]), R), samples.std(0), rtol=0.01)
+    # the map does it the same way when outcomes arrive in table axes
+    amap = hand_made_map([[0.01, 0.0, 0.0]] * 2)
+    amap.theta = math.pi / 4
+    set_outcomes(amap, amap.mean.copy(), np.array([[1.0, 1.0, 0.1], [1.0, 0.0, 0.1]]),
+                 table_axes=True)  # fmt: skip
+    assert np.allclose(amap.std[:, :2], [[1.0, 1.0], [0.5**0.5, 0.5**0.5]])
 
 
 def test_predictions_turn_with_the_object():

@@ -41,6 +41,12 @@ def rotation(theta: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
+def rotate_std(std_xy: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Per-axis std of (..., 2) independent components after turning them by ``R``:
+    ``sqrt(R² σ²)`` (the diagonal of R diag(σ²) Rᵀ)."""
+    return np.sqrt(np.asarray(std_xy, float) ** 2 @ (np.asarray(R) ** 2).T)
+
+
 @dataclass
 class AffordanceMap:
     """Representative actions in the object's frame, with their predicted outcomes."""
@@ -105,7 +111,7 @@ def set_outcomes(
     if table_axes:
         R_back = rotation(-amap.theta)
         mean = np.c_[mean[:, :2] @ R_back.T, mean[:, 2]]
-        std = np.c_[np.abs(std[:, :2] @ R_back.T), std[:, 2]]  # axis-aligned spread, rotated
+        std = np.c_[rotate_std(std[:, :2], R_back), std[:, 2]]
     amap.mean, amap.std = np.asarray(mean, float), np.asarray(std, float)
     amap.efficient = efficient_actions(amap, config)
 

@@ -27,6 +27,7 @@ from pushbot.planning.planner import (
     build_map,
     choose,
     costs,
+    rotate_std,
     rotation,
     set_outcomes,
 )
@@ -217,7 +218,7 @@ class Trial:
         R = rotation(float(self.pose[2]))
         mean, std = self.amap.mean[index], self.amap.std[index]
         return PlannedPush(index, contact, normal, angle, actions.starts[0], actions.ends[0],
-                           np.r_[R @ mean[:2], mean[2]], np.r_[np.abs(R) @ std[:2], std[2]],
+                           np.r_[R @ mean[:2], mean[2]], np.r_[rotate_std(std[:2], R), std[2]],
                            float(self.last_costs[index]))  # fmt: skip
 
     def execute(self, planned: PlannedPush) -> np.ndarray:
