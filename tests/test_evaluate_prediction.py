@@ -27,13 +27,17 @@ def test_report_has_table3_keys_for_every_model(
     out_json, out_md = tmp_path / "r.json", tmp_path / "r.md"
     with umask(0o022):
         code = main(["evaluate", "prediction", "--data", str(tiny_dataset), "--checkpoints",
-                     str(tiny_checkpoint), "--models", "knn,prior_mean", "--tuples-per-config",
-                     "6", "--json", str(out_json), "--markdown", str(out_md),
+                     str(tiny_checkpoint), "--models", "knn,prior_mean,physics",
+                     "--tuples-per-config", "6", "--json", str(out_json), "--markdown", str(out_md),
                      "--no-progress"])  # fmt: skip
     assert code == 0
     assert mode(out_json) == mode(out_md) == 0o644  # reports are ordinary files
     report = json.loads(out_json.read_text())
-    assert set(report["models"]) == {"anp", "knn", "prior_mean"}
+    assert set(report["models"]) == {"anp", "knn", "prior_mean", "physics"}
+    identified = report["models"]["physics"]["identification"]
+    assert 0 <= identified["pressure_centre_error_mm"]["median"] < 30
+    assert 0 <= identified["within_5mm_of_com"] <= 1 and identified["mu_contact_error"]["mean"] < 1
+    assert "identification" not in report["models"]["anp"]
     assert report["mean_translation_mm"] > 1.0 and report["mean_rotation_deg"] > 0.1
     for name, r in report["models"].items():
         for part in ("translation_mm", "rotation_deg"):
@@ -49,6 +53,7 @@ def test_report_has_table3_keys_for_every_model(
     assert report["test_pushes"] == report["tuples"] * 18
     table = out_md.read_text()
     assert "| anp |" in table and "| knn |" in table and table in capsys.readouterr().out
+    assert "| physics |" in table and "pressure centre vs CoM" in table
 
 
 def test_every_model_sees_the_same_tuples(tiny_dataset: Path, tiny_checkpoint: Path) -> None:
@@ -72,6 +77,14 @@ def test_bench_affordance_times_a_500_action_map(tiny_checkpoint: Path) -> None:
     result = run_bench(tiny_checkpoint, repeats=2)
     assert result["actions"] == 500 and result["priors"] == 12
     assert result["ms_per_map"] > 0 and result["ms_per_map_one_at_a_time"] > result["ms_per_map"]
+
+
+def test_bench_affordance_times_the_physics_fit_and_map() -> None:
+    result = run_bench(model="physics", repeats=2)
+    assert result["model"] == "physics" and result["checkpoint"] is None
+    assert result["actions"] == 500 and result["ms_per_map"] > 0 and result["ms_set_object"] > 0
+    assert {"fit_target_ms", "fit_meets_target"} <= set(result)
+    assert result["identified"]["mu_contact"] > 0
 
 
 def test_reports_name_the_shipped_checkpoint_inside_the_repository() -> None:

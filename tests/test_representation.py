@@ -97,7 +97,7 @@ def _tuple_for(vertices: np.ndarray, angle: float, push_s: np.ndarray, outcomes:
     turned = rotate_vectors(outcomes, angle)
     return PushTuple(
         mask=mask.astype(np.float32), starts=starts, ends=ends, outcomes=turned,
-        properties=np.zeros(8, np.float32), com=np.zeros(2),
+        properties=np.zeros(8, np.float32), com=np.zeros(2), outline=world,
     )  # fmt: skip
 
 
@@ -121,6 +121,7 @@ def test_rotating_a_tuple_rotates_its_labels_with_it(angle, dx, dy, dtheta, s) -
     assert np.allclose(turned.starts, direct.starts, atol=1e-9)
     assert np.allclose(turned.ends, direct.ends, atol=1e-9)
     assert np.allclose(turned.outcomes, direct.outcomes, atol=1e-12)
+    assert np.allclose(turned.outline, direct.outline, atol=1e-9)
     # Translation magnitude and rotation are invariant; the direction turns by `angle`.
     assert np.allclose(np.hypot(*turned.outcomes[:, :2].T), np.hypot(*outcomes[:, :2].T))
     assert np.allclose(turned.outcomes[:, 2], outcomes[:, 2])

@@ -14,8 +14,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from pushbot.model.affordance import AffordancePredictor, make_actions, representative_actions
-from pushbot.model.checkpoint import checkpoint_label, load_checkpoint
+from pushbot.model.affordance import make_actions, representative_actions
+from pushbot.model.checkpoint import checkpoint_label
+from pushbot.model.predictors import PHYSICS, load_predictor
 from pushbot.model.representation import centroid_displacement, mask_centroid
 from sim_backend.geometry import perimeter_points, rasterize_polygon, transform_points
 from sim_backend.physics import PushWorld
@@ -26,6 +27,9 @@ from sim_backend.simpush import MASK_SIZE, METRES_PER_PIXEL
 
 BENCH_SHAPE = "star5_12"
 TARGET_MS = 150.0
+#: the physics model's targets: a map, and fitting the object's priors (set_object)
+PHYSICS_TARGET_MS = 50.0
+PHYSICS_FIT_TARGET_MS = 500.0
 
 
 def simulated_priors(shape_name: str, count: int, seed: int) -> dict[str, np.ndarray]:
@@ -49,12 +53,19 @@ def simulated_priors(shape_name: str, count: int, seed: int) -> dict[str, np.nda
             "outcomes": moved, "vertices": shape.vertices}  # fmt: skip
 
 
-def run_bench(checkpoint: Path | None = None, repeats: int = 20, seed: int = 0) -> dict[str, Any]:
-    predictor = AffordancePredictor(load_checkpoint(checkpoint))
+def run_bench(
+    checkpoint: Path | None = None, repeats: int = 20, seed: int = 0, model: str | None = None
+) -> dict[str, Any]:
+    """Time the map (and, for ``physics``, the fit of the priors) of one object."""
+    predictor = load_predictor(model, checkpoint)
     priors = simulated_priors(BENCH_SHAPE, 12, seed)
     actions = representative_actions(priors["vertices"])
-    predictor.set_object(priors["mask"], METRES_PER_PIXEL, priors["starts"], priors["ends"],
-                         priors["outcomes"])  # fmt: skip
+    fits = []
+    for _ in range(3 if model == PHYSICS else 1):
+        t0 = time.perf_counter()
+        predictor.set_object(priors["mask"], METRES_PER_PIXEL, priors["starts"], priors["ends"],
+                             priors["outcomes"])  # fmt: skip
+        fits.append(time.perf_counter() - t0)
     for _ in range(3):
         predictor.predict(actions.starts, actions.ends)
     times = []
@@ -67,9 +78,10 @@ def run_bench(checkpoint: Path | None = None, repeats: int = 20, seed: int = 0) 
         predictor.predict(actions.starts[i : i + 1], actions.ends[i : i + 1])
     single = time.perf_counter() - t0
     ms = float(np.median(times) * 1000.0)
+    target = PHYSICS_TARGET_MS if model == PHYSICS else TARGET_MS
     return {
-        "checkpoint": checkpoint_label(checkpoint),
-        "model": predictor.loaded.name,
+        "checkpoint": None if model == PHYSICS else checkpoint_label(checkpoint),
+        "model": predictor.name,
         "shape": BENCH_SHAPE,
         "actions": len(actions),
         "priors": 12,
@@ -77,8 +89,12 @@ def run_bench(checkpoint: Path | None = None, repeats: int = 20, seed: int = 0) 
         "ms_per_map_min": round(float(np.min(times) * 1000.0), 2),
         "ms_per_map_one_at_a_time": round(single * 1000.0, 1),
         "speedup_batched": round(single * 1000.0 / ms, 1),
-        "target_ms": TARGET_MS,
-        "meets_target": ms <= TARGET_MS,
+        "target_ms": target,
+        "meets_target": ms <= target,
+        "ms_set_object": round(float(np.median(fits) * 1000.0), 1),
+        **({"fit_target_ms": PHYSICS_FIT_TARGET_MS,
+            "fit_meets_target": float(np.median(fits)) * 1000.0 <= PHYSICS_FIT_TARGET_MS,
+            "identified": predictor.identified()} if model == PHYSICS else {}),  # fmt: skip
         "torch_threads": torch.get_num_threads(),
         "repeats": repeats,
     }

@@ -28,9 +28,12 @@ def register(groups: Subparsers) -> None:
         "affordance",
         help="time one push-affordance map (500 actions from 12 priors)",
         formatter_class=Formatter,
-        epilog="example:\n  pushbot bench affordance --json",
+        epilog="example:\n  pushbot bench affordance --json\n  pushbot bench affordance --model "
+        "physics --json",
     )
     aff.add_argument("--checkpoint", type=Path, help="default: the shipped checkpoint")
+    aff.add_argument("--model", help="'physics' (the identified quasi-static model, no "
+                     "checkpoint; also times its fit), or the model the checkpoint must hold")
     aff.add_argument("--repeats", type=int, default=20)
     aff.add_argument("--json", action="store_true")
     aff.set_defaults(run=_affordance)
@@ -93,7 +96,7 @@ def _affordance(args: argparse.Namespace) -> int:
     from pushbot.bench.affordance import run_bench
 
     check_positive(args.repeats, "--repeats")
-    result = run_bench(args.checkpoint, repeats=args.repeats)
+    result = run_bench(args.checkpoint, repeats=args.repeats, model=args.model)
     if args.json:
         print(strict_json(result))
         return 0
@@ -101,6 +104,9 @@ def _affordance(args: argparse.Namespace) -> int:
     print(f"one map (batched)    {result['ms_per_map']:.1f} ms (target {result['target_ms']:.0f})")
     print(f"one at a time        {result['ms_per_map_one_at_a_time']:.0f} ms "
           f"({result['speedup_batched']:.1f}x slower)")  # fmt: skip
+    if "fit_target_ms" in result:
+        print(f"fit of the priors    {result['ms_set_object']:.0f} ms "
+              f"(target {result['fit_target_ms']:.0f})")  # fmt: skip
     return 0
 
 

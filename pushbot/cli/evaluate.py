@@ -107,6 +107,8 @@ def register(groups: Subparsers) -> None:
     plan.add_argument("--max-steps", type=int, default=14)
     plan.add_argument("--threshold", type=float, default=0.03, help="success radius, m")
     plan.add_argument("--checkpoint", type=Path, help="default: the shipped checkpoint")
+    plan.add_argument("--model", help="'physics' (the quasi-static model identified from the "
+                      "priors, no checkpoint), or the model the checkpoint must hold")  # fmt: skip
     plan.add_argument("--workers", type=int, default=1)
     plan.add_argument("--seed", type=int, default=0)
     plan.add_argument("--json", type=Path, dest="json_out", help="write the report here")
@@ -175,14 +177,13 @@ def _planning(args: argparse.Namespace) -> int:
         planners += ("proposed_update",)
     protocol = with_config(
         Protocol(tuple(shapes), planners, args.configs, args.targets, args.distance, args.seed,
-                 args.checkpoint),  # fmt: skip
+                 args.checkpoint, model=args.model),  # fmt: skip
         max_steps=args.max_steps,
         threshold_m=args.threshold,
     )
-    if args.checkpoint is not None:
-        from pushbot.model.checkpoint import load_checkpoint
+    from pushbot.model.predictors import load_predictor
 
-        load_checkpoint(args.checkpoint)  # refuse a bad file before any trial runs
+    load_predictor(args.model, args.checkpoint)  # refuse a bad file or name before any trial
     report = evaluate_planning(protocol, workers=args.workers, progress=True)
     if args.json_out:
         write_json(args.json_out, report)

@@ -37,6 +37,8 @@ class Protocol:
     seed: int = 0
     checkpoint: Path | None = None
     config: PlannerConfig = DEFAULT_CONFIG
+    #: ``physics``, or a checkpoint's model name (None: whatever ``checkpoint`` holds)
+    model: str | None = None
 
     def trials(self) -> list[tuple[int, int, int]]:
         return [(s, c, t) for s in range(len(self.shapes)) for c in range(self.configs)
@@ -46,14 +48,14 @@ class Protocol:
 _PREDICTOR: Any = None
 
 
-def _init_worker(checkpoint: Path | None) -> None:
+def _init_worker(model: str | None, checkpoint: Path | None) -> None:
     import torch
 
-    from pushbot.model.affordance import AffordancePredictor
+    from pushbot.model.predictors import load_predictor
 
     global _PREDICTOR
     torch.set_num_threads(1)
-    _PREDICTOR = AffordancePredictor.from_checkpoint(checkpoint)
+    _PREDICTOR = load_predictor(model, checkpoint)
 
 
 def _run(args: tuple[Protocol, tuple[int, int, int]]) -> dict[str, Any]:
@@ -106,10 +108,10 @@ def evaluate_planning(
     tasks = [(protocol, trial) for trial in protocol.trials()]
     if workers > 1:
         context = mp.get_context("fork")
-        with context.Pool(workers, _init_worker, (protocol.checkpoint,)) as pool:
+        with context.Pool(workers, _init_worker, (protocol.model, protocol.checkpoint)) as pool:
             rows = list(_bar(pool.imap(_run, tasks), len(tasks), progress))
     else:
-        _init_worker(protocol.checkpoint)
+        _init_worker(protocol.model, protocol.checkpoint)
         rows = list(_bar(map(_run, tasks), len(tasks), progress))
     return aggregate(rows, protocol)
 
@@ -165,6 +167,7 @@ def aggregate(rows: Sequence[dict[str, Any]], protocol: Protocol) -> dict[str, A
             "max_steps": max_steps,
             "threshold_m": protocol.config.threshold_m,
             "seed": protocol.seed,
+            "model": protocol.model,
             "trials": len(rows),
             "pushes_count_failures_as": max_steps,
         },

@@ -53,6 +53,8 @@ class _Scores:
         self.translation: list[np.ndarray] = []
         self.rotation: list[np.ndarray] = []
         self.within: list[np.ndarray] = []  # (k, 2): per-component within 1σ, 2σ
+        self.cop_error: list[np.ndarray] = []  # identified pressure centre vs the true CoM (m)
+        self.mu_error: list[np.ndarray] = []  # identified μ_c vs the true one
 
     def add(self, mean: torch.Tensor, std: torch.Tensor | None, truth: torch.Tensor) -> None:
         err = (mean - truth).double()
@@ -61,6 +63,15 @@ class _Scores:
         if std is not None:
             z = (err.abs() / std.double()).reshape(-1)
             self.within.append(torch.stack([z <= 1.0, z <= 2.0], -1).numpy())
+
+    def add_identification(self, aux: dict[str, torch.Tensor], batch: dict) -> None:
+        """Score identified parameters (a model whose ``aux`` has them) against the truth."""
+        if "cop" in aux:
+            err = torch.linalg.vector_norm(aux["cop"].double() - batch["com"].double(), dim=-1)
+            self.cop_error.append(err.numpy())
+        if "mu_contact" in aux:
+            mu_true = batch["properties"][:, 5].double()
+            self.mu_error.append((aux["mu_contact"].double() - mu_true).abs().numpy())
 
     def result(self) -> dict[str, Any]:
         t = np.concatenate(self.translation) * 1000.0
@@ -73,6 +84,15 @@ class _Scores:
         else:
             out["within_1sigma"] = None
             out["within_2sigma"] = None
+        if self.cop_error:
+            cop = np.concatenate(self.cop_error) * 1000.0
+            mu = np.concatenate(self.mu_error)
+            out["identification"] = {
+                "pressure_centre_error_mm": {"mean": float(cop.mean()),
+                                             "median": float(np.median(cop))},
+                "within_5mm_of_com": float(np.mean(cop <= 5.0)),
+                "mu_contact_error": {"mean": float(mu.mean()), "median": float(np.median(mu))},
+            }  # fmt: skip
         return out
 
 
@@ -133,17 +153,24 @@ def evaluate_prediction(
                 scores[name].add(mean * scale, None if std is None else std * scale, true)
         for name in references:
             batch = to_torch(collate(first), REFERENCE_NORMALISATION, torch.device("cpu"))
-            mean, std, _ = REFERENCES[name](batch, PRIORS)
+            mean, std, aux = REFERENCES[name](batch, PRIORS)
             scores[name].add(mean, std, batch["outcomes"][:, PRIORS:])
+            scores[name].add_identification(aux, batch)
+    mean_t = float(np.concatenate(abs_t).mean() * 1000.0)
+    mean_r = float(np.degrees(np.concatenate(abs_r).mean()))
+    results = {n: s.result() for n, s in scores.items()}
+    for r in results.values():  # the targets are stated relative to the mean motion
+        r["translation_pct_of_motion"] = 100.0 * r["translation_mm"]["mean"] / mean_t
+        r["rotation_pct_of_motion"] = 100.0 * r["rotation_deg"]["mean"] / mean_r
     return {
         "data": str(data),
         "split": split,
         "shards": len(shards),
         "tuples": len(shards) * tuples_per_config,
         "test_pushes": int(sum(a.size for a in abs_t)),
-        "mean_translation_mm": float(np.concatenate(abs_t).mean() * 1000.0),
-        "mean_rotation_deg": float(np.degrees(np.concatenate(abs_r).mean())),
-        "models": {n: s.result() for n, s in scores.items()},
+        "mean_translation_mm": mean_t,
+        "mean_rotation_deg": mean_r,
+        "models": results,
     }
 
 
@@ -154,9 +181,9 @@ def markdown_table(report: dict[str, Any]) -> str:
         f"pushes; mean |translation| {report['mean_translation_mm']:.2f} mm, mean |rotation| "
         f"{report['mean_rotation_deg']:.2f}°.",
         "",
-        "| model | trans. mean (mm) | std | max | min | rot. mean (°) | std | max | min "
-        "| within 1σ | within 2σ |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| model | trans. mean (mm) | % of motion | std | max | min | rot. mean (°) "
+        "| % of motion | std | max | min | within 1σ | within 2σ |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in report["models"].items():
         t, a = r["translation_mm"], r["rotation_deg"]
@@ -165,8 +192,20 @@ def markdown_table(report: dict[str, Any]) -> str:
             return "–" if v is None else f"{v:.2f}"
 
         lines.append(
-            f"| {name} | {t['mean']:.2f} | {t['std']:.2f} | {t['max']:.2f} | {t['min']:.2f} "
-            f"| {a['mean']:.2f} | {a['std']:.2f} | {a['max']:.2f} | {a['min']:.2f} "
-            f"| {cal(r['within_1sigma'])} | {cal(r['within_2sigma'])} |"
+            f"| {name} | {t['mean']:.2f} | {r['translation_pct_of_motion']:.0f}% | {t['std']:.2f} "
+            f"| {t['max']:.2f} | {t['min']:.2f} | {a['mean']:.2f} "
+            f"| {r['rotation_pct_of_motion']:.0f}% | {a['std']:.2f} | {a['max']:.2f} "
+            f"| {a['min']:.2f} | {cal(r['within_1sigma'])} | {cal(r['within_2sigma'])} |"
         )
+    identified = {n: r["identification"] for n, r in report["models"].items()
+                  if "identification" in r}  # fmt: skip
+    if identified:
+        lines += ["", "Identification (fitted against the simulator's truth):", "",
+                  "| model | pressure centre vs CoM, mean (mm) | median (mm) | within 5 mm "
+                  "| μ_c error, mean | median |", "|---|---|---|---|---|---|"]  # fmt: skip
+        for name, i in identified.items():
+            cop, mu = i["pressure_centre_error_mm"], i["mu_contact_error"]
+            lines.append(f"| {name} | {cop['mean']:.1f} | {cop['median']:.1f} "
+                         f"| {i['within_5mm_of_com']:.0%} | {mu['mean']:.2f} "
+                         f"| {mu['median']:.2f} |")  # fmt: skip
     return "\n".join(lines) + "\n"

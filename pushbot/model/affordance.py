@@ -90,6 +90,14 @@ class AffordancePredictor:
     def has_uncertainty(self) -> bool:
         return self.loaded.model.loss == "nll"
 
+    @property
+    def name(self) -> str:
+        return self.loaded.name
+
+    def identified(self) -> None:
+        """A network identifies no mechanics (see ``PhysicsPredictor``)."""
+        return None
+
     def set_object(
         self,
         mask: np.ndarray,

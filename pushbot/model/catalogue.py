@@ -10,7 +10,7 @@ TRAINABLE_SUMMARIES: dict[str, str] = {
     "no_action_maps": "Model II: tiled mask + action vectors",
     "no_residual_attention": "Model III: MLP decoder instead of residual attention",
 }
-REFERENCE_NAMES = ("knn", "prior_mean")
+REFERENCE_NAMES = ("knn", "prior_mean", "physics")
 ALL_MODEL_NAMES = (*TRAINABLE_SUMMARIES, *REFERENCE_NAMES)
 
 #: The planners of a trial (pushbot.planning_trial), and the evaluation's extra variant: the

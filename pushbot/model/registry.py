@@ -6,9 +6,11 @@ model has one, a std of (dx, dy, dθ) for each test push::
     mean, std, aux = model(batch, priors=12)
 
 ``batch`` holds ``mask`` (B, R, R), ``starts``/``ends`` (B, N, 2) in metres, ``outcomes``
-(B, N, 3) normalised (only the first ``priors`` are read), ``properties`` (B, 8). The first
-``priors`` pushes are the priors and the rest the tests. ``knn`` and ``prior_mean`` need no
-training and are plain functions of the same batch.
+(B, N, 3) normalised (only the first ``priors`` are read), ``properties`` (B, 8), ``outline``
+(B, V, 2) with ``outline_size`` (B,). The first ``priors`` pushes are the priors and the rest
+the tests. ``knn``, ``prior_mean`` and ``physics``
+(the quasi-static model identified from the priors) need no training and are plain functions of
+the same batch.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -28,6 +31,7 @@ from pushbot.model.networks import (
     ResidualAttention,
     mlp,
 )
+from pushbot.model.physics import fit_mechanics, predict_mechanics
 from pushbot.model.representation import RepresentationConfig, action_maps, pixel_grid
 
 Batch = dict[str, torch.Tensor]
@@ -232,9 +236,31 @@ def prior_mean_predict(batch: Batch, priors: int = 12) -> Prediction:
     return mean, std, {}
 
 
+def physics_predict(batch: Batch, priors: int = 12) -> Prediction:
+    """The quasi-static model fitted to each tuple's priors (outcomes in metres, as the
+    evaluation gives references); ``aux`` holds the identified parameters per tuple."""
+    outline = batch["outline"].double().numpy()
+    sizes = batch["outline_size"].numpy()
+    starts, ends = batch["starts"].double().numpy(), batch["ends"].double().numpy()
+    outcomes = batch["outcomes"].double().numpy()
+    means, stds, params = [], [], []
+    for b in range(len(outline)):
+        fit = fit_mechanics(outline[b, : sizes[b]], starts[b, :priors], ends[b, :priors],
+                            outcomes[b, :priors])  # fmt: skip
+        mean, std = predict_mechanics(fit, starts[b, priors:], ends[b, priors:])
+        means.append(mean)
+        stds.append(std)
+        params.append([*fit.cop, fit.mu_contact, fit.c])
+    p = torch.tensor(np.array(params), dtype=torch.float32)
+    aux = {"cop": p[:, :2], "mu_contact": p[:, 2], "limit_surface_c": p[:, 3]}
+    return (torch.tensor(np.array(means), dtype=torch.float32),
+            torch.tensor(np.array(stds), dtype=torch.float32), aux)  # fmt: skip
+
+
 REFERENCES: dict[str, Callable[[Batch, int], Prediction]] = {
     "knn": knn_predict,
     "prior_mean": prior_mean_predict,
+    "physics": physics_predict,
 }
 
 ALL_MODELS = (*TRAINABLE, *REFERENCES)

@@ -17,6 +17,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from calibration.outline import mask_contour
 from hardware.errors import InvalidInputError
 from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
 from pushbot.model.representation import (
@@ -60,6 +61,7 @@ class PushTuple:
     outcomes: np.ndarray
     properties: np.ndarray
     com: np.ndarray
+    outline: np.ndarray
     shape: str = ""
 
     def rotated(self, angle: float, config: RepresentationConfig) -> PushTuple:
@@ -75,6 +77,7 @@ class PushTuple:
             outcomes=rotate_vectors(self.outcomes, angle),
             properties=props,
             com=rotate_vectors(self.com, angle),
+            outline=rotate_vectors(self.outline, angle),
             shape=self.shape,
         )
 
@@ -140,6 +143,7 @@ def shard_tuples(
     """``count`` tuples of ``pushes`` pushes from one shard's columns, each at a random angle."""
     mask224 = unpack_mask(cols["mask"][0], MASK_SIZE)
     centre = mask_centroid(mask224, METRES_PER_PIXEL)
+    outline = mask_contour(mask224, METRES_PER_PIXEL, (0.0, 0.0)) - centre
     yaw = float(cols["pose_before_theta"][0])
     starts = np.stack([cols["pusher_start_x"], cols["pusher_start_y"]], -1)
     ends = np.stack([cols["pusher_end_x"], cols["pusher_end_y"]], -1)
@@ -180,6 +184,7 @@ def shard_tuples(
                 outcomes=rotate_vectors(delta_world[pick], angle),
                 properties=props,
                 com=com,
+                outline=rotate_vectors(outline, angle),
                 shape=str(cols["shape"][0]),
             )
         )
@@ -215,9 +220,20 @@ def stream_tuples(
             buffer = []
 
 
+def pad_outlines(outlines: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(B, V, 2) outlines padded by repeating each one's last vertex, and their sizes (B,)."""
+    size = max(len(o) for o in outlines)
+    padded = np.stack([np.concatenate([o, np.repeat(o[-1:], size - len(o), 0)]) for o in outlines])
+    return padded, np.array([len(o) for o in outlines], dtype=np.int64)
+
+
 def collate(tuples: list[PushTuple]) -> dict[str, np.ndarray]:
-    """Stack tuples with the same number of pushes into batch arrays (float32)."""
+    """Stack tuples with the same number of pushes into batch arrays (float32; outlines padded,
+    ``outline_size`` their vertex counts)."""
+    outline, outline_size = pad_outlines([t.outline for t in tuples])
     return {
+        "outline": outline.astype(np.float32),
+        "outline_size": outline_size,
         "mask": np.stack([t.mask for t in tuples]).astype(np.float32),
         "starts": np.stack([t.starts for t in tuples]).astype(np.float32),
         "ends": np.stack([t.ends for t in tuples]).astype(np.float32),
