@@ -210,3 +210,28 @@ def test_a_trial_through_the_rigs_hardware_interfaces(predictor):
         centroid = truth[:2]  # rect_10x8: its centroid is its reference point
     assert result.success
     assert np.linalg.norm(centroid - targets[0]) < 0.03 + 0.003  # + perception's error
+
+
+def test_a_trial_with_the_physics_model_reaches_its_target_and_knows_the_pressure_centre():
+    """The identified pressure centre, shown where it is on the object now, lies near the true
+    centre of mass (table frame), with μ_c and c and their stds."""
+    from pushbot.model.predictors import load_predictor
+    from pushbot.planning.trial import Trial
+
+    shape = get_shape("l_shape_18x8")
+    props = draw_configurations(shape.vertices, shape.name, 0)[3]
+    table = SimTable(shape.vertices, props, np.array([0.0, 0.0, 0.7]))
+    rng = np.random.default_rng(2)
+    target = np.array([0.3 * math.cos(-1.0), 0.3 * math.sin(-1.0)])
+    trial = Trial(table, load_predictor("physics"), collect_priors(table, rng), target, rng)
+    while not trial.done:
+        trial.execute(trial.plan())
+        pose = table.world.pose()  # the object frame's true pose
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        com = pose[:2] + np.array([[c, -s], [s, c]]) @ [props.com_x, props.com_y]
+        found = trial.mechanics()
+        assert np.linalg.norm(np.array(found["pressure_centre_m"]) - com) < 0.015
+    table.close()
+    assert trial.success
+    assert found["mu_contact"] > 0 and found["mu_contact_std"] >= 0
+    assert 0.005 < found["limit_surface_c_m"] < 0.2 and len(found["pressure_centre_std_m"]) == 2

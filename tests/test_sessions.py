@@ -115,6 +115,30 @@ def test_a_trial_from_a_session_reaches_its_target_and_is_reviewable(tmp_path, c
     assert np.all(np.linalg.norm(predicted - measured, axis=1) < 0.02)  # the model, roughly right
 
 
+@pytest.mark.slow
+def test_a_trial_with_the_physics_model_reports_and_records_what_it_identified(tmp_path, capsys):
+    from rerun.chunk import RrdReader
+
+    out = tmp_path / "session"
+    assert main(["collect-priors", "--config", str(SIM), "--out", str(out)]) == 0
+    result = tmp_path / "trial.json"
+    assert main(["trial", "--config", str(SIM), "--priors", str(out), "--distance", "0.12",
+                 "--model", "physics", "--json", str(result)]) == 0  # fmt: skip
+    assert "identified: μ_c" in capsys.readouterr().out
+    report = json.loads(result.read_text())
+    found = report["identified"]
+    assert report["success"] and found["mu_contact"] > 0 and found["limit_surface_c_m"] > 0
+    assert len(found["pressure_centre_m"]) == 2 and len(found["pressure_centre_std_m"]) == 2
+    summary = str(RrdReader(report["recording"]).store().summary())
+    for entity in ("/world/pressure_centre", "/mechanics/mu_contact",
+                   "/mechanics/limit_surface_c_mm"):  # fmt: skip
+        assert entity in summary
+    # a checkpoint for the physics model is refused before the rig connects
+    assert main(["trial", "--config", str(SIM), "--priors", str(out), "--model", "physics",
+                 "--checkpoint", str(tmp_path / "x.pt")]) == 2  # fmt: skip
+    assert "takes no checkpoint" in capsys.readouterr().err
+
+
 def test_a_recording_reads_back_with_reruns_reader(tmp_path):
     from rerun.chunk import RrdReader
 

@@ -1,4 +1,5 @@
-"""`pushbot dataset generate | info`: SimPush shards and what a dataset holds."""
+"""`pushbot dataset generate | info | physics`: SimPush shards, what a dataset holds, and the
+physics fits `hybrid` trains on."""
 
 from __future__ import annotations
 
@@ -48,6 +49,23 @@ def register(groups: Subparsers) -> None:
     info.add_argument("--json", action="store_true")
     info.set_defaults(run=_info)
 
+    phys = cmds.add_parser(
+        "physics",
+        help="fit the physics model to tuples of every shard (what `hybrid` trains on)",
+        formatter_class=Formatter,
+        description="Draws --tuples sets of 30 pushes per shard, fits the physics model to each "
+        "set's 12 priors and stores the prediction of all 30 in DIR/physics/<shape>/<config>.npz. "
+        "Re-running skips the shards already fitted.",
+        epilog="example:\n  pushbot dataset physics --data data/simpush --tuples 20 --workers 2",
+    )
+    phys.add_argument("--data", type=Path, required=True, help="dataset directory")
+    phys.add_argument("--split", choices=("train", "test", "all"), default="all")
+    phys.add_argument("--tuples", type=int, default=20, help="tuples per shard")
+    phys.add_argument("--workers", type=int, default=1)
+    phys.add_argument("--seed", type=int, default=0)
+    phys.add_argument("--no-progress", action="store_true")
+    phys.set_defaults(run=_physics)
+
 
 def _generate(args: argparse.Namespace) -> int:
     from sim_backend.shapes import shapes_with_polygons
@@ -89,4 +107,15 @@ def _info(args: argparse.Namespace) -> int:
         print(f"tipped pushes    {info['tipped_pushes']} (largest tilt "
               f"{info['max_tilt_deg'] or 0:.1f}°; over 10° counts as tipped)")  # fmt: skip
     print(f"disk size        {info['disk_bytes'] / 1e6:.2f} MB")
+    return 0
+
+
+def _physics(args: argparse.Namespace) -> int:
+    from pushbot.model.physics_features import build_cache
+
+    if not (1 <= args.tuples <= 1000 and args.workers >= 1):
+        raise InvalidInputError("needs 1 <= --tuples <= 1000 and --workers >= 1")
+    counts = build_cache(args.data, args.split, args.tuples, args.seed, args.workers,
+                         progress=not args.no_progress)  # fmt: skip
+    print(f"{args.data}: physics fits made for {counts['made']} shards, {counts['kept']} kept")
     return 0

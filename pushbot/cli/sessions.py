@@ -55,6 +55,8 @@ def register(groups: Subparsers) -> None:
     trial.add_argument("--max-steps", type=int, default=14)
     trial.add_argument("--threshold", type=float, default=0.03, help="success radius, m")
     trial.add_argument("--checkpoint", type=Path, help="default: the shipped checkpoint")
+    trial.add_argument("--model", help="'physics' (identified from the priors, no checkpoint), "
+                       "or the model the checkpoint must hold")  # fmt: skip
     trial.add_argument("--resume", action="store_true")
     trial.add_argument("--seed", type=int, default=0)
     trial.add_argument("--json", type=Path, dest="json_out", help="write the result here")
@@ -113,14 +115,21 @@ def _trial(args: argparse.Namespace) -> int:
         raise InvalidInputError("--distance must be within 0.02..1 m")
     if args.target is not None:
         check_trial_target(args.config, args.target)
+    from pushbot.model.predictors import load_predictor
+
+    load_predictor(args.model, args.checkpoint)  # a bad file or name before the rig connects
     result = trial_job(args.config, args.priors, out, args.target, args.distance, args.planner,
                        args.max_steps, args.threshold, args.checkpoint, args.resume,
-                       args.seed)  # fmt: skip
+                       args.seed, args.model)  # fmt: skip
     if args.json_out:
         write_json(args.json_out, result)
     word = "reached" if result["success"] else "did not reach"
     print(f"{word} the target in {result['pushes']} pushes; "
           f"{result['final_error_m'] * 1000:.0f} mm from it")  # fmt: skip
+    if result.get("identified"):
+        from pushbot.sessions.display import mechanics_text
+
+        print(f"identified: {mechanics_text(result['identified'])}")
     print(f"recording: {result['recording']}")
     return 0
 

@@ -43,6 +43,9 @@ def register(groups: Subparsers) -> None:
     train.add_argument("--max-steps", type=int, help="at most this many steps per epoch")
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--resume", action="store_true", help="continue from --out")
+    train.add_argument("--init-from", type=Path,
+                       help="start from the weights of this checkpoint that fit the model (e.g. "
+                       "an anp's into a hybrid; its representation and normalisation are kept)")
     train.add_argument("--device", help="cpu, cuda, cuda:1 (default: cuda when present)")
     train.add_argument("--no-progress", action="store_true")
     train.set_defaults(run=_train)
@@ -57,6 +60,8 @@ def _train(args: argparse.Namespace) -> int:
         raise InvalidInputError(f"--lr-decay must be in (0, 1], got {args.lr_decay}")
     if args.resume and not args.out.is_file():
         raise InvalidInputError(f"--resume: {args.out} does not exist")
+    if args.resume and args.init_from is not None:
+        raise InvalidInputError("--resume and --init-from exclude each other")
     summary = train(
         TrainConfig(
             data=args.data, model=args.model, out=args.out, epochs=args.epochs,
@@ -65,6 +70,7 @@ def _train(args: argparse.Namespace) -> int:
             backbone=args.backbone, resnet50_weights=args.resnet50_weights,
             max_minutes=args.max_minutes, max_steps=args.max_steps, seed=args.seed,
             resume=args.resume, progress=not args.no_progress, device=args.device,
+            init_from=args.init_from,
         )
     )  # fmt: skip
     if int(os.environ.get("RANK", "0")) == 0:

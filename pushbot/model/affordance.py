@@ -81,6 +81,11 @@ class AffordancePredictor:
         self.loaded.model.to(self.device).eval()
         self._batch: dict[str, torch.Tensor] | None = None
         self._centre = np.zeros(2)
+        self._physics = None
+        if loaded.model.needs_physics:
+            from pushbot.model.predictors import PhysicsPredictor
+
+            self._physics = PhysicsPredictor()
 
     @classmethod
     def from_checkpoint(cls, path: Path | None = None) -> AffordancePredictor:
@@ -94,9 +99,9 @@ class AffordancePredictor:
     def name(self) -> str:
         return self.loaded.name
 
-    def identified(self) -> None:
-        """A network identifies no mechanics (see ``PhysicsPredictor``)."""
-        return None
+    def identified(self) -> dict | None:
+        """The mechanics a ``hybrid`` model's physics part identified (None for others)."""
+        return None if self._physics is None else self._physics.identified()
 
     def set_object(
         self,
@@ -125,6 +130,18 @@ class AffordancePredictor:
             "outcomes": torch.from_numpy((prior_outcomes / scale)[None].astype(np.float32)).to(dev),
             "properties": torch.zeros(1, 8, device=dev),
         }
+        if self._physics is not None:
+            self._physics.set_object(mask, metres_per_pixel, prior_starts, prior_ends,
+                                     prior_outcomes)  # fmt: skip
+            self._batch["physics"] = self._physics_tensor(prior_starts, prior_ends)
+            rms = self._physics.fit.residual_rms / scale
+            self._batch["physics_rms"] = torch.from_numpy(rms[None].astype(np.float32)).to(dev)
+
+    def _physics_tensor(self, starts: np.ndarray, ends: np.ndarray) -> torch.Tensor:
+        """The physics model's prediction of the pushes, normalised, (1, n, 3)."""
+        mean, _ = self._physics.predict(starts, ends)
+        scale = self.loaded.normalisation.scale().numpy()
+        return torch.from_numpy((mean / scale)[None].astype(np.float32)).to(self.device)
 
     def _points(self, world: np.ndarray) -> torch.Tensor:
         crop = to_crop_frame(np.asarray(world, dtype=float), self._centre, 0.0)
@@ -145,6 +162,9 @@ class AffordancePredictor:
             "outcomes": torch.cat([b["outcomes"], b["outcomes"].new_zeros(1, n, 3)], 1),
             "properties": b["properties"],
         }
+        if self._physics is not None:
+            batch["physics"] = torch.cat([b["physics"], self._physics_tensor(starts, ends)], 1)
+            batch["physics_rms"] = b["physics_rms"]
         mean, std, _ = self.loaded.model(batch, priors=priors)
         scale = self.loaded.normalisation.scale(self.device)
         mean_w = (mean[0] * scale).cpu().numpy().astype(float)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 TRAINABLE_SUMMARIES: dict[str, str] = {
     "anp": "the proposed ANP model with action maps and residual attention",
+    "hybrid": "the ANP given the physics model's prediction of every push; learns its residual",
     "naive_cnn": "CNN + privileged properties, no priors (MSE)",
     "pushnet": "adapted Push-Net: LSTM over priors + CoM loss (MSE)",
     "feature": "Model I: action and outcome vectors, no mask",

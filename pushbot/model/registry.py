@@ -44,6 +44,8 @@ class PushModel(nn.Module):
     #: "nll" (Gaussian negative log-likelihood) or "mse" (the paper's loss for the baselines).
     loss = "nll"
     needs_properties = False
+    #: the batch must carry the physics model's predictions (``physics``, ``physics_rms``)
+    needs_physics = False
 
     def __init__(self, representation: RepresentationConfig, backbone: str = "small") -> None:
         super().__init__()
@@ -151,6 +153,33 @@ class NoResidualAttentionANP(ANP):
         return self.decoder_mlp(torch.cat([f_m.expand_as(f_d), f_d, f_c], -1))
 
 
+class HybridANP(ANP):
+    """The ANP given the physics model's prediction of every push (fitted to the priors) and
+    the priors' RMS residual; the priors' outcomes enter as residuals from that prediction, and
+    the head predicts the test pushes' residual and its std (the physics prediction is added)."""
+
+    needs_physics = True
+
+    def build_embedding(self) -> None:
+        super().build_embedding()
+        self.physics_fcn = mlp(6, 128, FEATURES)
+        self.physics_merge = ResidualAttention()
+
+    def embed_actions(self, batch: Batch, sl: slice) -> torch.Tensor:
+        f_d = super().embed_actions(batch, sl)
+        physics = batch["physics"][:, sl]
+        rms = batch["physics_rms"][:, None].expand_as(physics)
+        return self.physics_merge(f_d, self.physics_fcn(torch.cat([physics, rms], -1)))
+
+    def embed_priors(self, batch: Batch, f_d: torch.Tensor, priors: int) -> torch.Tensor:
+        residual = batch["outcomes"][:, :priors] - batch["physics"][:, :priors]
+        return self.combine(f_d, self.outcome_fcn(residual))
+
+    def forward(self, batch: Batch, priors: int = 12) -> Prediction:
+        residual, std, aux = super().forward(batch, priors)
+        return batch["physics"][:, priors:] + residual, std, aux
+
+
 class NaiveCNN(PushModel):
     """Baseline: mask + action maps + the 8 privileged properties -> ΔO, one push at a time."""
 
@@ -208,6 +237,7 @@ TRAINABLE: dict[str, ModelSpec] = {
     name: ModelSpec(build, batch, TRAINABLE_SUMMARIES[name])
     for name, build, batch in (
         ("anp", ANP, 32),
+        ("hybrid", HybridANP, 32),
         ("naive_cnn", NaiveCNN, 128),
         ("pushnet", PushNetLSTM, 32),
         ("feature", FeatureANP, 32),

@@ -69,6 +69,7 @@ class TrainConfig:
     resume: bool = False
     progress: bool = True
     device: str | None = None
+    init_from: Path | None = None  # a checkpoint whose matching weights start the model
 
     def resolved_batch_size(self) -> int:
         return self.batch_size or TRAINABLE[self.model].batch_size
@@ -76,7 +77,9 @@ class TrainConfig:
 
 def to_torch(arrays: dict[str, np.ndarray], norm: Normalisation, device: torch.device) -> Batch:
     batch = {k: torch.from_numpy(v).to(device) for k, v in arrays.items()}
-    batch["outcomes"] = batch["outcomes"] / norm.scale(device)
+    for key in ("outcomes", "physics", "physics_rms"):
+        if key in batch:
+            batch[key] = batch[key] / norm.scale(device)
     return batch
 
 
@@ -138,7 +141,8 @@ def validate(
     """Loss and mean errors (mm, degrees) on the held-out configurations."""
     model.eval()
     losses, t_err, r_err = [], [], []
-    stream = stream_tuples(shards, rep, seed=12345, tuples_per_config=VALIDATION_TUPLES_PER_CONFIG)
+    stream = stream_tuples(shards, rep, seed=12345, tuples_per_config=VALIDATION_TUPLES_PER_CONFIG,
+                           physics=model.needs_physics)  # fmt: skip
     for chunk in batches(stream, batch_size):
         batch = to_torch(collate(chunk), norm, device)
         prediction = model(batch, priors=PRIORS)
@@ -252,10 +256,17 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
         rep = RepresentationConfig(**payload["representation"])
         norm = Normalisation(**payload["normalisation"])
         backbone = payload["backbone"]
+    elif cfg.init_from is not None:
+        start = read_payload(cfg.init_from)
+        rep = RepresentationConfig(**start["representation"])
+        norm = Normalisation(**start["normalisation"])
+        backbone = start["backbone"]
     else:
         norm = fit_normalisation(fit_shards)
         backbone = cfg.backbone
     model = build_model(cfg.model, rep, backbone)
+    if payload is None and cfg.init_from is not None:
+        _load_matching(model, start["state_dict"], cfg.init_from)
     if payload is None and cfg.resnet50_weights is not None:
         stem = getattr(getattr(model, "encoder", None), "backbone", None)
         if not isinstance(stem, ResNet50Stem):
@@ -284,7 +295,8 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     epoch = done = start_epoch - 1
     for epoch in range(start_epoch, cfg.epochs + 1):
         stream = stream_tuples(fit_shards, rep, seed=cfg.seed * 100_003 + epoch,
-                               tuples_per_config=cfg.tuples_per_config)  # fmt: skip
+                               tuples_per_config=cfg.tuples_per_config,
+                               physics=model.needs_physics)  # fmt: skip
         bar = tqdm(total=per_epoch, desc=f"epoch {epoch}/{cfg.epochs}", unit="batch",
                    disable=not cfg.progress or rank != 0, leave=False)  # fmt: skip
         losses: list[float] = []
@@ -348,6 +360,17 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     if world > 1:
         dist.destroy_process_group()
     return summary
+
+
+def _load_matching(model: PushModel, state: dict[str, torch.Tensor], source: Path) -> int:
+    """Copy the tensors of ``state`` whose names and shapes the model shares; refuses a source
+    that shares none (another model family)."""
+    own = model.state_dict()
+    shared = {k: v for k, v in state.items() if k in own and tuple(v.shape) == tuple(own[k].shape)}
+    if not shared:
+        raise CheckpointError(f"{source}: no weights fit model {type(model).__name__}")
+    model.load_state_dict(shared, strict=False)
+    return len(shared)
 
 
 def _training_record(cfg: TrainConfig, batch: int, world: int, shards: int) -> dict[str, Any]:

@@ -63,6 +63,12 @@ class PushTuple:
     com: np.ndarray
     outline: np.ndarray
     shape: str = ""
+    #: the crop frame's angle from the image axes (rad)
+    angle: float = 0.0
+    #: the physics model's prediction of every push from the priors (crop frame, like
+    #: ``outcomes``) and the priors' RMS residual (m, m, rad): what ``hybrid`` is given
+    physics: np.ndarray | None = None
+    physics_rms: np.ndarray | None = None
 
     def rotated(self, angle: float, config: RepresentationConfig) -> PushTuple:
         """The same tuple seen in a crop frame turned by ``angle`` more (mask re-sampled)."""
@@ -79,6 +85,9 @@ class PushTuple:
             com=rotate_vectors(self.com, angle),
             outline=rotate_vectors(self.outline, angle),
             shape=self.shape,
+            angle=self.angle + angle,
+            physics=None if self.physics is None else rotate_vectors(self.physics, angle),
+            physics_rms=self.physics_rms,
         )
 
 
@@ -139,8 +148,10 @@ def shard_tuples(
     config: RepresentationConfig,
     pushes: int = PUSHES_PER_TUPLE,
     rotate: bool = True,
+    picks: np.ndarray | None = None,
 ) -> list[PushTuple]:
-    """``count`` tuples of ``pushes`` pushes from one shard's columns, each at a random angle."""
+    """``count`` tuples of ``pushes`` pushes from one shard's columns, each at a random angle;
+    ``picks`` (count, pushes) names the pushes instead of drawing them."""
     mask224 = unpack_mask(cols["mask"][0], MASK_SIZE)
     centre = mask_centroid(mask224, METRES_PER_PIXEL)
     outline = mask_contour(mask224, METRES_PER_PIXEL, (0.0, 0.0)) - centre
@@ -158,9 +169,9 @@ def shard_tuples(
         [c * com_obj[0] - s * com_obj[1], s * com_obj[0] + c * com_obj[1]]
     )
     out: list[PushTuple] = []
-    for _ in range(count):
+    for k in range(count):
         angle = float(rng.uniform(-math.pi, math.pi)) if rotate else 0.0
-        pick = rng.choice(len(delta), size=pushes, replace=False)
+        pick = rng.choice(len(delta), size=pushes, replace=False) if picks is None else picks[k]
         com = to_crop_frame(com_world, centre, angle)
         origin_crop = to_crop_frame(origin, centre, angle) / config.half_extent
         props = np.array(
@@ -186,6 +197,7 @@ def shard_tuples(
                 com=com,
                 outline=rotate_vectors(outline, angle),
                 shape=str(cols["shape"][0]),
+                angle=angle,
             )
         )
     return out
@@ -198,11 +210,13 @@ def stream_tuples(
     tuples_per_config: int = TUPLES_PER_CONFIG,
     shuffle: bool = True,
     buffer_shards: int = 16,
+    physics: bool = False,
 ) -> Iterator[PushTuple]:
     """Every shard's tuples once, in an order fixed by ``seed``; memory: ``buffer_shards`` shards.
 
     With ``shuffle`` the shard order is permuted and tuples are mixed across a buffer of shards,
-    so a batch is not one object; without it the stream is in shard order (evaluation).
+    so a batch is not one object; without it the stream is in shard order (evaluation). With
+    ``physics`` the tuples are the shard's cached physics fits (``pushbot dataset physics``).
     """
     rng = np.random.default_rng(seed)
     order = rng.permutation(len(shards)) if shuffle else np.arange(len(shards))
@@ -210,9 +224,16 @@ def stream_tuples(
     for n, index in enumerate(order, start=1):
         shape, cfg_index, path = shards[index]
         shard_rng = np.random.default_rng(shard_seed(seed, shape, cfg_index))
-        buffer.extend(
-            shard_tuples(read_shard(path), tuples_per_config, shard_rng, config, rotate=shuffle)
-        )
+        if physics:
+            from pushbot.model.physics_features import cached_tuples
+
+            # shards lie in DIR/shards/<shape>/<config>.parquet
+            buffer.extend(cached_tuples(path.parents[2], shape, cfg_index, read_shard(path),
+                                        tuples_per_config, shard_rng, config, shuffle))  # fmt: skip
+        else:
+            buffer.extend(
+                shard_tuples(read_shard(path), tuples_per_config, shard_rng, config, rotate=shuffle)
+            )
         if len(buffer) >= buffer_shards * tuples_per_config or n == len(order):
             if shuffle:
                 buffer = [buffer[i] for i in rng.permutation(len(buffer))]
@@ -231,7 +252,12 @@ def collate(tuples: list[PushTuple]) -> dict[str, np.ndarray]:
     """Stack tuples with the same number of pushes into batch arrays (float32; outlines padded,
     ``outline_size`` their vertex counts)."""
     outline, outline_size = pad_outlines([t.outline for t in tuples])
+    physics = {}
+    if all(t.physics is not None for t in tuples):
+        physics = {"physics": np.stack([t.physics for t in tuples]).astype(np.float32),
+                   "physics_rms": np.stack([t.physics_rms for t in tuples]).astype(np.float32)}
     return {
+        **physics,
         "outline": outline.astype(np.float32),
         "outline_size": outline_size,
         "mask": np.stack([t.mask for t in tuples]).astype(np.float32),

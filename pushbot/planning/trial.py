@@ -180,6 +180,7 @@ class Trial:
                              self.outcomes)  # fmt: skip
         self.amap = build_map(predictor, self.view.mask, METRES_PER_PIXEL, self.view.centre,
                               self.view.pose, config)  # fmt: skip
+        self._identified = _identified(predictor)
         if kind == "oracle":
             if not isinstance(table, OracleTable):
                 raise InvalidInputError("the oracle planner needs the simulator's table")
@@ -191,6 +192,22 @@ class Trial:
         self.steps, self.moved, self.tipped = 0, 0.0, False
         self.path: list[list[float]] = []
         self.last_costs = np.zeros(len(self.amap.angles))
+
+    def mechanics(self) -> dict[str, Any] | None:
+        """The mechanics the predictor identified from the priors (None when it identifies none):
+        the pressure centre where it is on the object now (table frame) with its std, μ_c and
+        the limit surface's c (m), each with its std."""
+        found = self._identified
+        if found is None:
+            return None
+        # the predictor's frame is the map view's, shifted by its mask centre
+        at_map = np.asarray(found["pressure_centre_m"]) + self.centre - self.map_view.pose[:2]
+        on_object = rotation(-self.amap.theta) @ at_map
+        now = self.pose[:2] + rotation(float(self.pose[2])) @ on_object
+        std = np.asarray(found["pressure_centre_std_m"])
+        turn = rotation(float(self.pose[2]) - self.amap.theta)
+        return {**found, "pressure_centre_m": [float(v) for v in now],
+                "pressure_centre_std_m": [float(v) for v in rotate_std(std, turn)]}  # fmt: skip
 
     @property
     def distance(self) -> float:
@@ -244,6 +261,7 @@ class Trial:
             self.outcomes = np.vstack([self.outcomes, [*(back @ (new[:2] - self.pose[:2])), turn]])
             self.predictor.set_object(self.map_view.mask, METRES_PER_PIXEL, self.starts,
                                       self.ends, self.outcomes)  # fmt: skip
+            self._identified = _identified(self.predictor)
             set_outcomes(self.amap, *self.predictor.predict(self.amap.starts, self.amap.ends),
                          self.config, table_axes=True)  # fmt: skip
         self.pose = np.array([new[0], new[1], self.pose[2] + turn])
@@ -255,6 +273,11 @@ class Trial:
         pushes = self.steps if self.success else self.config.max_steps
         return TrialResult(self.success, pushes, self.moved, self.distance, self.path,
                            tipped=self.tipped)  # fmt: skip
+
+
+def _identified(predictor: Any) -> dict[str, Any] | None:
+    identified = getattr(predictor, "identified", None)
+    return identified() if callable(identified) else None
 
 
 def run_trial(

@@ -7,6 +7,7 @@ push-affordance heatmap along it, action arrows (the pusher's path) and colours 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -63,3 +64,11 @@ def colours(values: np.ndarray, reverse: bool = False) -> np.ndarray:
     if reverse:
         t = 1.0 - t
     return (colormaps["viridis"](t)[:, :3] * 255).astype(np.uint8)
+
+
+def mechanics_text(m: dict[str, Any]) -> str:
+    """μ_c, c and the pressure centre's uncertainty, with their stds, on one line."""
+    spread = max(m["pressure_centre_std_m"]) * 1000
+    return (f"μ_c {m['mu_contact']:.2f} ± {m['mu_contact_std']:.2f} · "
+            f"c {m['limit_surface_c_m'] * 1000:.0f} ± {m['limit_surface_c_std_m'] * 1000:.0f} mm"
+            f" · pressure centre (purple) ± {spread:.0f} mm")  # fmt: skip

@@ -66,14 +66,15 @@ def trial_job(
     checkpoint: Path | None = None,
     resume: bool = False,
     seed: int = 0,
+    model: str | None = None,
 ) -> dict[str, Any]:
     """A recorded planning trial in `out` from the priors in `priors_dir`; its result."""
-    from pushbot.model.affordance import AffordancePredictor
+    from pushbot.model.predictors import load_predictor
     from pushbot.planning.planner import DEFAULT_CONFIG
 
     priors = open_priors(priors_dir)
     prepare_session(out, "trial", resume)
-    predictor = AffordancePredictor.from_checkpoint(checkpoint)
+    predictor = load_predictor(model, checkpoint)
     settings = replace(DEFAULT_CONFIG, max_steps=max_steps, threshold_m=threshold)
     rig, table = connected_table(config)
     recorder = Recorder(out / "recording.rrd", f"trial-{out.name}", rig.config.safety)
@@ -99,6 +100,7 @@ def trial_job(
         "pushes": trial.steps,
         "final_error_m": trial.distance,
         "target": trial.target.tolist(),
+        "identified": trial.mechanics(),
         "recording": str(recorder.path),
     }
 

@@ -217,11 +217,13 @@ class Operator:
 
     def _predictor(self) -> Any:
         if self.model not in self._predictors:
-            from pushbot.model.affordance import AffordancePredictor
+            from pushbot.model.predictors import PHYSICS, load_predictor
 
             self.say(f"loading model {self.model}")
-            path = self.checkpoints[self.model]
-            self._predictors[self.model] = AffordancePredictor.from_checkpoint(path)
+            if self.model == PHYSICS:  # identified from the priors: no checkpoint
+                self._predictors[self.model] = load_predictor(PHYSICS)
+            else:
+                self._predictors[self.model] = load_predictor(None, self.checkpoints[self.model])
         return self._predictors[self.model]
 
     # ---- trial pacing ---------------------------------------------------------------------

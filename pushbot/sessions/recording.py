@@ -24,7 +24,7 @@ import numpy as np
 
 from hardware.errors import InvalidInputError
 from pushbot.planning.trial import Trial, View
-from pushbot.sessions.display import colours, map_geometry, outline
+from pushbot.sessions.display import colours, map_geometry, mechanics_text, outline
 from pushbot.sessions.log import SessionLog
 from pushbot.sessions.observers import Look, Observer
 
@@ -180,6 +180,16 @@ class Recorder(Observer):
             rr.Arrows3D(origins=[start], vectors=[end - start], colors=[[255, 0, 0]], radii=0.003),
         )
         self.rec.log("cost/chosen", rr.Scalars([planned.cost]))
+        mechanics = trial.mechanics()
+        if mechanics is not None:  # what the priors identified, where it is on the object now
+            x, y = mechanics["pressure_centre_m"]
+            self.rec.log("world/pressure_centre", rr.Points3D(
+                [[x, y, self.table_z + 0.005]], colors=[[160, 0, 200]],
+                radii=max(0.003, max(mechanics["pressure_centre_std_m"])),
+                labels=[f"pressure centre · {mechanics_text(mechanics)}"]))  # fmt: skip
+            self.rec.log("mechanics/mu_contact", rr.Scalars([mechanics["mu_contact"]]))
+            self.rec.log("mechanics/limit_surface_c_mm",
+                         rr.Scalars([mechanics["limit_surface_c_m"] * 1000.0]))  # fmt: skip
 
     def on_push(self, record: dict[str, Any], trial: Trial | None) -> None:
         rr = self.rr

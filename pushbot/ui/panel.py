@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import viser
 
 from hardware.types import ToolPose
+from pushbot.sessions.display import mechanics_text
 from pushbot.sessions.operator import Operator, OperatorState
 from pushbot.ui.server import TokenGate
 
@@ -145,7 +146,11 @@ def status_text(op: Operator, pose: ToolPose) -> str:
             f"trial: {trial.steps} push{'' if trial.steps == 1 else 'es'}, "
             f"{trial.distance * 1000:.0f} mm to go" + (" · reached" if trial.success else "")
         )
+        mechanics = trial.mechanics()
+        if mechanics is not None:
+            lines.append(f"identified: {mechanics_text(mechanics)}")
     return "  \n".join(lines)
+
 
 
 def calibration(op: Operator) -> str:

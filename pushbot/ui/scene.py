@@ -84,6 +84,9 @@ class Scene:
         self.predicted: viser.LineSegmentsHandle = scene.add_line_segments(
             "/history/predicted", np.zeros((1, 2, 3)), colors=(255, 160, 0), thickness=0.003
         )
+        self.pressure_centre: viser.IcosphereHandle = scene.add_icosphere(
+            "/object/pressure_centre", radius=0.006, color=(160, 0, 200), visible=False
+        )
         self._executed: list[np.ndarray] = []
         self._predicted: list[np.ndarray] = []
         self._plan: tuple[Trial, PlannedPush] | None = None
@@ -136,6 +139,11 @@ class Scene:
         self.efficient.points = np.stack([g.starts[eff], g.ends[eff]], axis=1)
         z = self.table_z + NEXT_LIFT_M
         self.next_push.points = np.array([[[*planned.start, z], [*planned.end, z]]])
+        mechanics = trial.mechanics()
+        if mechanics is not None:  # the identified pressure centre, a marker on the object
+            x, y = mechanics["pressure_centre_m"]
+            self.pressure_centre.position = (x, y, self.table_z + NEXT_LIFT_M)
+        self.pressure_centre.visible = mechanics is not None
 
     def show_uncertainty(self, on: bool) -> None:
         """Colour the heatmap by uncertainty (or by cost), redrawing the last plan."""
