@@ -44,12 +44,17 @@ REGULARISATION = 0.3
 class StdCalibration:
     """std_k = sqrt((residual · rms_k)² + (relative · |mean_k|)² + floor_k²), per component."""
 
-    residual: tuple[float, float, float] = (2.0, 2.0, 2.0)
-    relative: tuple[float, float, float] = (0.15, 0.15, 0.15)
-    floor: tuple[float, float, float] = (0.0008, 0.0008, math.radians(0.8))
+    residual: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    relative: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    floor: tuple[float, float, float] = (0.001, 0.001, math.radians(1.0))
 
 
-CALIBRATION = StdCalibration()
+#: Chosen on the train split's fits (171 shards, 123,120 test pushes) by
+#: `python scripts/calibrate_physics_std.py data/simpush_train`: there 75% of the errors fall
+#: within 1σ and 90% within 2σ (heavier tails than a Gaussian's 68% / 95%).
+CALIBRATION = StdCalibration(
+    residual=(1.5, 1.5, 1.25), relative=(0.0, 0.0, 0.05), floor=(0.0003, 0.0003, math.radians(2.0))
+)
 
 
 @dataclass(frozen=True)
