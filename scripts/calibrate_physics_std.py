@@ -1,9 +1,10 @@
 """Choose the physics model's std constants (pushbot.model.physics.CALIBRATION) on the TRAIN split.
 
 Reads the cached fits of `pushbot dataset physics` (train shapes only; the test shapes that
-Table 3 scores are never read), and grid-searches the residual / relative / floor constants per
-component so that the test pushes' errors fall within 1σ in 60-76% and within 2σ in 90-98% of cases
-(the errors are heavier-tailed than a Gaussian: both 68.3% and 95.4% cannot be had at once). Prints the constants to paste, and the coverage they give.
+Table 3 scores are never read), and grid-searches the residual / relative / floor constants so
+that the test pushes' errors fall within 1σ in 60-76% and within 2σ in 90-98% of cases (they are
+heavier-tailed than a Gaussian: 68.3% and 95.4% cannot both be had). Prints the constants to
+paste, and the coverage they give.
 
     python scripts/calibrate_physics_std.py data/simpush_train
 """
