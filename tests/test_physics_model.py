@@ -163,8 +163,17 @@ def test_physics_as_a_reference_beats_nearest_neighbour_on_simulated_tuples(tiny
         mean, _, aux = REFERENCES[name](batch, PRIORS)
         errors[name] = float(torch.linalg.vector_norm((mean - truth)[..., :2], dim=-1).mean())
     assert errors["physics"] < 0.6 * errors["knn"], errors
-    assert aux == {} and set(REFERENCES["physics"](batch, PRIORS)[2]) == {
-        "cop", "mu_contact", "limit_surface_c"}  # fmt: skip
+    fresh = REFERENCES["physics"](batch, PRIORS)
+    assert aux == {} and set(fresh[2]) == {"cop", "mu_contact", "limit_surface_c"}
+    # fits made once and carried by the tuples (as the evaluation shares them) read the same
+    from pushbot.model.physics_features import attach_physics
+
+    attach_physics(tuples)
+    carried = REFERENCES["physics"](to_torch(collate(tuples), _unit(), torch.device("cpu")),
+                                    PRIORS)  # fmt: skip
+    for a, b in zip(fresh[:2], carried[:2], strict=True):
+        assert torch.allclose(a, b, atol=1e-5)
+    assert torch.allclose(fresh[2]["cop"], carried[2]["cop"], atol=1e-6)
 
 
 def test_a_checkpoint_of_another_model_or_a_checkpoint_for_physics_is_refused(tiny_checkpoint):

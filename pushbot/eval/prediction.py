@@ -19,6 +19,7 @@ from tqdm import tqdm
 
 from hardware.errors import InvalidInputError
 from pushbot.model.checkpoint import LoadedModel, Normalisation, load_checkpoint
+from pushbot.model.physics_features import attach_physics
 from pushbot.model.registry import REFERENCES
 from pushbot.model.representation import RepresentationConfig
 from pushbot.model.training import to_torch
@@ -130,6 +131,7 @@ def evaluate_prediction(
     abs_r: list[np.ndarray] = []
     # Tuples are built at the finest representation any model needs; one set per resolution.
     reps = {m.representation for _, m in loaded} or {RepresentationConfig()}
+    need_physics = "physics" in references or any(m.model.needs_physics for _, m in loaded)
     for shape, config, path in tqdm(shards, desc="evaluate", unit="shard", disable=not progress):
         cols = read_shard(path)
         per_rep = {
@@ -139,6 +141,12 @@ def evaluate_prediction(
             for rep in reps
         }
         first = next(iter(per_rep.values()))
+        if need_physics:  # one fit per tuple, shared by `physics` and `hybrid`
+            attach_physics(first)
+            for tuples in per_rep.values():
+                for t, f in zip(tuples, first, strict=True):
+                    t.physics, t.physics_rms = f.physics, f.physics_rms
+                    t.physics_params = f.physics_params
         truth = np.stack([t.outcomes[PRIORS:] for t in first])
         abs_t.append(np.hypot(truth[..., 0], truth[..., 1]).ravel())
         abs_r.append(np.abs(truth[..., 2]).ravel())

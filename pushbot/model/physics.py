@@ -259,9 +259,15 @@ def predict_mechanics(
     ends = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
     mean, _ = rollout(fit.polygon, starts, ends, fit.cop, fit.mu_contact, fit.c,
                       fit.pusher_radius, steps)  # fmt: skip
-    std = np.sqrt(
-        (np.asarray(calibration.residual) * fit.residual_rms) ** 2
+    return mean, prediction_std(mean, fit.residual_rms, calibration)
+
+
+def prediction_std(
+    mean: np.ndarray, residual_rms: np.ndarray, calibration: StdCalibration = CALIBRATION
+) -> np.ndarray:
+    """The std of predictions ``mean`` (..., 3) of a fit whose priors left ``residual_rms``."""
+    return np.sqrt(
+        (np.asarray(calibration.residual) * residual_rms) ** 2
         + (np.asarray(calibration.relative) * np.abs(mean)) ** 2
         + np.asarray(calibration.floor) ** 2
     )
-    return mean, std

@@ -49,6 +49,7 @@ def attach_physics(tuples: Iterable[PushTuple], priors: int = PRIORS) -> list[An
     fits = []
     for t in tuples:
         t.physics, t.physics_rms, fit = physics_features(t, priors)
+        t.physics_params = np.array([*fit.cop, fit.mu_contact, fit.c])
         fits.append(fit)
     return fits
 
@@ -137,7 +138,10 @@ def cached_tuples(
                            f"{CACHE_VERSION}; run `pushbot dataset physics` again")  # fmt: skip
     picks = cache["picks"][:count]
     made = shard_tuples(cols, len(picks), rng, rep, rotate=rotate, picks=picks)
-    for t, mean, rms in zip(made, cache["physics"], cache["physics_rms"], strict=False):
+    for t, mean, rms, params in zip(made, cache["physics"], cache["physics_rms"],
+                                    cache["parameters"], strict=False):  # fmt: skip
         t.physics = rotate_vectors(mean.astype(np.float64), t.angle)
         t.physics_rms = rms.astype(np.float64)
+        t.physics_params = np.r_[rotate_vectors(params[:2].astype(np.float64), t.angle),
+                                 params[2:]]  # fmt: skip
     return made

@@ -31,7 +31,7 @@ from pushbot.model.networks import (
     ResidualAttention,
     mlp,
 )
-from pushbot.model.physics import fit_mechanics, predict_mechanics
+from pushbot.model.physics import fit_mechanics, predict_mechanics, prediction_std
 from pushbot.model.representation import RepresentationConfig, action_maps, pixel_grid
 
 Batch = dict[str, torch.Tensor]
@@ -268,7 +268,14 @@ def prior_mean_predict(batch: Batch, priors: int = 12) -> Prediction:
 
 def physics_predict(batch: Batch, priors: int = 12) -> Prediction:
     """The quasi-static model fitted to each tuple's priors (outcomes in metres, as the
-    evaluation gives references); ``aux`` holds the identified parameters per tuple."""
+    evaluation gives references); ``aux`` holds the identified parameters per tuple. A batch
+    that already carries the fits (``physics``, ``physics_rms``, ``physics_params``) is read."""
+    if "physics_params" in batch:
+        mean = batch["physics"][:, priors:]
+        rms = batch["physics_rms"][:, None].double().numpy()
+        std = torch.from_numpy(prediction_std(mean.double().numpy(), rms)).float()
+        p = batch["physics_params"]
+        return mean, std, {"cop": p[:, :2], "mu_contact": p[:, 2], "limit_surface_c": p[:, 3]}
     outline = batch["outline"].double().numpy()
     sizes = batch["outline_size"].numpy()
     starts, ends = batch["starts"].double().numpy(), batch["ends"].double().numpy()

@@ -69,6 +69,8 @@ class PushTuple:
     #: ``outcomes``) and the priors' RMS residual (m, m, rad): what ``hybrid`` is given
     physics: np.ndarray | None = None
     physics_rms: np.ndarray | None = None
+    #: the fit's pressure centre (x, y, crop frame), μ_c and c (m)
+    physics_params: np.ndarray | None = None
 
     def rotated(self, angle: float, config: RepresentationConfig) -> PushTuple:
         """The same tuple seen in a crop frame turned by ``angle`` more (mask re-sampled)."""
@@ -88,6 +90,8 @@ class PushTuple:
             angle=self.angle + angle,
             physics=None if self.physics is None else rotate_vectors(self.physics, angle),
             physics_rms=self.physics_rms,
+            physics_params=None if self.physics_params is None else np.r_[
+                rotate_vectors(self.physics_params[:2], angle), self.physics_params[2:]],
         )
 
 
