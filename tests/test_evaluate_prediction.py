@@ -136,3 +136,10 @@ def test_polygon_file_shapes_count_as_test_shapes(tmp_path: Path) -> None:
     assert np.linalg.norm(centre) > 0.002, "the wedge's reference point is not its centroid"
     for outcome in tup.outcomes:  # each is the motion of one of the shard's pushes
         assert np.min(np.linalg.norm(moved - outcome[:2], axis=1)) < 1e-4
+
+
+def test_the_validation_part_scores_only_the_held_out_configurations(tiny_dataset: Path) -> None:
+    """rect_10x8's configuration 1 is the tiny dataset's one held-out shard."""
+    report = evaluate_prediction(tiny_dataset, [], ["knn"], split="train", tuples_per_config=2,
+                                 progress=False, part="validation")  # fmt: skip
+    assert report["part"] == "validation" and report["shards"] == 1 and report["tuples"] == 2

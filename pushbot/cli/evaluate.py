@@ -39,6 +39,9 @@ def register(groups: Subparsers) -> None:
                       help=f"reference models, comma-separated ({', '.join(REFERENCE_NAMES)}); "
                       "'none' for none")  # fmt: skip
     pred.add_argument("--split", choices=("train", "test", "all"), default="test")
+    pred.add_argument("--part", choices=("all", "validation"), default="all",
+                      help="validation: only the configurations training holds out (to choose "
+                      "between models without the test shapes)")  # fmt: skip
     pred.add_argument("--tuples-per-config", type=int, default=50)
     pred.add_argument("--seed", type=int, default=0)
     pred.add_argument("--json", type=Path, help="write the report as JSON here")
@@ -124,7 +127,7 @@ def _prediction(args: argparse.Namespace) -> int:
     check_positive(args.tuples_per_config, "--tuples-per-config")
     report = evaluate_prediction(
         args.data, args.checkpoints or [None], refs, args.split, args.tuples_per_config,
-        args.seed, progress=not args.no_progress,
+        args.seed, progress=not args.no_progress, part=args.part,
     )  # fmt: skip
     table = markdown_table(report)
     if args.json:

@@ -116,8 +116,11 @@ def evaluate_prediction(
     seed: int = 0,
     batch_size: int = 25,
     progress: bool = True,
+    part: str = "all",
 ) -> dict[str, Any]:
-    """Score checkpoints (``None`` = the shipped one) and reference predictors on ``data``."""
+    """Score checkpoints (``None`` = the shipped one) and reference predictors on ``data``;
+    ``part`` ``validation`` keeps the training's held-out configurations only (for choosing
+    between models without touching the test shapes)."""
     for name in references:
         if name not in REFERENCES:
             raise InvalidInputError(
@@ -125,7 +128,7 @@ def evaluate_prediction(
             )
     loaded = [(Path(c) if c else Path("shipped"), load_checkpoint(c)) for c in checkpoints]
     names = _unique_names(loaded)
-    shards = select_shards(Path(data), split)
+    shards = select_shards(Path(data), split, part)
     scores = {n: _Scores() for n in [*names, *references]}
     abs_t: list[np.ndarray] = []
     abs_r: list[np.ndarray] = []
@@ -173,6 +176,7 @@ def evaluate_prediction(
     return {
         "data": str(data),
         "split": split,
+        "part": part,
         "shards": len(shards),
         "tuples": len(shards) * tuples_per_config,
         "test_pushes": int(sum(a.size for a in abs_t)),
@@ -185,7 +189,9 @@ def evaluate_prediction(
 def markdown_table(report: dict[str, Any]) -> str:
     """Table 3 layout: translation (mm) and rotation (deg) mean/std/max/min, plus calibration."""
     lines = [
-        f"Split `{report['split']}`: {report['tuples']} tuples, {report['test_pushes']} test "
+        f"Split `{report['split']}`"
+        f"{' (validation configurations)' if report.get('part') == 'validation' else ''}: "
+        f"{report['tuples']} tuples, {report['test_pushes']} test "
         f"pushes; mean |translation| {report['mean_translation_mm']:.2f} mm, mean |rotation| "
         f"{report['mean_rotation_deg']:.2f}°.",
         "",
