@@ -143,3 +143,13 @@ def test_the_validation_part_scores_only_the_held_out_configurations(tiny_datase
     report = evaluate_prediction(tiny_dataset, [], ["knn"], split="train", tuples_per_config=2,
                                  progress=False, part="validation")  # fmt: skip
     assert report["part"] == "validation" and report["shards"] == 1 and report["tuples"] == 2
+
+
+def test_bench_train_splits_the_stream_from_the_step(tiny_dataset: Path, capsys) -> None:
+    assert main(["bench", "train", "--data", str(tiny_dataset), "--model", "feature",
+                 "--steps", "2", "--shards", "2", "--json"]) == 0  # fmt: skip
+    result = json.loads(capsys.readouterr().out)
+    assert result["stream_tuples_per_s"] > 0 and result["step_tuples_per_s"] > 0
+    assert result["tuples_per_s"] <= min(result["stream_tuples_per_s"],
+                                         result["step_tuples_per_s"])  # fmt: skip
+    assert main(["bench", "train", "--data", str(tiny_dataset), "--model", "nope"]) == 2

@@ -61,6 +61,22 @@ def register(groups: Subparsers) -> None:
     planner.add_argument("--json", action="store_true")
     planner.set_defaults(run=_planner)
 
+    tr = cmds.add_parser(
+        "train",
+        help="training throughput: tuples/s of the tuple stream and of an optimiser step",
+        formatter_class=Formatter,
+        description="Streams --steps batches of the model's batch size from the first --shards "
+        "shards of --data (a hybrid needs `pushbot dataset physics` first) and times one "
+        "Adagrad step on each.",
+        epilog="example:\n  pushbot bench train --data data/simpush --model anp --json",
+    )
+    tr.add_argument("--data", type=Path, required=True)
+    tr.add_argument("--model", default="anp")
+    tr.add_argument("--steps", type=int, default=10)
+    tr.add_argument("--shards", type=int, default=8)
+    tr.add_argument("--json", action="store_true")
+    tr.set_defaults(run=_train)
+
 
 def _sim(args: argparse.Namespace) -> int:
     from pushbot.bench.sim import run_bench
@@ -139,4 +155,26 @@ def _planner(args: argparse.Namespace) -> int:
         print(f"the affordance map     {result['ms_map_once']:.1f} ms, once per object "
               f"({result['representative_actions']} actions, "
               f"{result['efficient_actions']} efficient)")  # fmt: skip
+    return 0
+
+
+def _train(args: argparse.Namespace) -> int:
+    from pushbot.bench.train import run_bench
+    from pushbot.model.catalogue import TRAINABLE_SUMMARIES
+
+    if args.model not in TRAINABLE_SUMMARIES:
+        raise InvalidInputError(f"unknown model {args.model!r}; one of "
+                                f"{', '.join(TRAINABLE_SUMMARIES)}")  # fmt: skip
+    check_positive(args.steps, "--steps")
+    check_positive(args.shards, "--shards")
+    result = run_bench(args.data, args.model, args.steps, args.shards)
+    if args.json:
+        print(strict_json(result))
+        return 0
+    print(f"{result['model']}: batches of {result['batch_size']}, "
+          f"{result['torch_threads']} torch threads")  # fmt: skip
+    print(f"tuple stream   {result['stream_tuples_per_s']:.0f} tuples/s")
+    print(f"network step   {result['step_tuples_per_s']:.1f} tuples/s")
+    print(f"together       {result['tuples_per_s']:.1f} tuples/s (bound by the "
+          f"{result['bound_by']})")  # fmt: skip
     return 0
