@@ -10,6 +10,7 @@ import torch
 
 from pushbot.model.checkpoint import Normalisation, build_model
 from pushbot.model.networks import ResNet50Stem, load_resnet50_weights
+from pushbot.model.physics_features import attach_physics
 from pushbot.model.registry import REFERENCES, TRAINABLE
 from pushbot.model.representation import RepresentationConfig
 from pushbot.model.training import compute_loss, to_torch
@@ -23,6 +24,7 @@ NORM = Normalisation(translation_m=0.01, rotation_rad=0.1)
 def batch(tiny_dataset: Path) -> dict[str, torch.Tensor]:
     _, _, path = select_shards(tiny_dataset, "train")[0]
     tuples = shard_tuples(read_shard(path), 4, np.random.default_rng(0), REP)
+    attach_physics(tuples)  # what `hybrid` is given
     return to_torch(collate(tuples), NORM, torch.device("cpu"))
 
 
@@ -38,6 +40,11 @@ def test_every_model_predicts_each_test_push(name: str, batch) -> None:
         assert std is not None and (std > 0).all()
     else:
         assert std is None
+    if model.needs_physics:  # its mean is the physics prediction plus a learned residual
+        without = dict(batch, physics=torch.zeros_like(batch["physics"]))
+        with torch.no_grad():
+            other, _, _ = model(without, priors=PRIORS)
+        assert not torch.allclose(mean, other)
 
 
 def test_anp_does_not_depend_on_the_order_of_the_priors(batch) -> None:
