@@ -91,7 +91,7 @@ def test_reports_name_the_shipped_checkpoint_inside_the_repository() -> None:
     """A committed benchmark must not carry this machine's absolute paths."""
     from pushbot.model.checkpoint import checkpoint_label
 
-    assert checkpoint_label(None) == "pushbot/checkpoints/anp.pt"
+    assert checkpoint_label(None) == "pushbot/checkpoints/hybrid.pt"
     assert checkpoint_label(Path("/elsewhere/model.pt")) == "/elsewhere/model.pt"
     committed = json.loads((Path(__file__).parents[1] / "benchmarks/affordance.json").read_text())
     assert not Path(committed["checkpoint"]).is_absolute()

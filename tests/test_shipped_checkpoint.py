@@ -14,7 +14,9 @@ def test_the_shipped_checkpoint_is_small_and_loads_on_cpu() -> None:
     path = shipped_checkpoint()
     assert path.is_file() and path.stat().st_size <= 20 * 1024 * 1024
     loaded = load_checkpoint()
-    assert loaded.name == "anp" and "optimizer" not in loaded.payload
+    assert loaded.name == "hybrid" and "optimizer" not in loaded.payload
+    paper = load_checkpoint(path.with_name("anp.pt"))  # the paper's model ships beside it
+    assert paper.name == "anp" and "optimizer" not in paper.payload
     assert next(loaded.model.parameters()).device.type == "cpu"
 
 

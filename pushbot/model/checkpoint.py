@@ -26,17 +26,19 @@ from pushbot.model.representation import RepresentationConfig
 
 FORMAT = "pushbot-affordance"
 VERSION = 1
-SHIPPED_NAME = "anp.pt"
+#: The default model: whichever of `hybrid` and `anp` was better on the validation split
+#: (docs/model.md); `anp.pt`, the paper's model, ships beside it.
+SHIPPED_NAME = "hybrid.pt"
 
 
 def shipped_checkpoint() -> Path:
-    """The checkpoint that ships inside the package (trained ``anp``)."""
+    """The checkpoint that ships inside the package as the default (trained ``hybrid``)."""
     return Path(str(resources.files("pushbot") / "checkpoints" / SHIPPED_NAME))
 
 
 def checkpoint_label(path: Path | None) -> str:
     """How a report names a checkpoint: relative to the repository when it lies inside it (the
-    shipped one: `pushbot/checkpoints/anp.pt`), otherwise as given, never this machine's root."""
+    shipped one: `pushbot/checkpoints/hybrid.pt`), otherwise as given, never this machine's root."""
     path = Path(path) if path is not None else shipped_checkpoint()
     root = Path(__file__).resolve().parents[2]
     try:
