@@ -238,6 +238,7 @@ def run_demo(request: DemoRequest) -> dict[str, Any]:
             "recording": str(recording),
             "object": obj.shape.name,
             "target": trial.target.tolist(),
+            "identified": trial.mechanics(),
         }
         if request.headless:
             print(summary_table(read_summary(recording)))
@@ -246,6 +247,10 @@ def run_demo(request: DemoRequest) -> dict[str, Any]:
             f"{word} in {trial.steps} pushes: {trial.distance * 1000:.0f} mm from it "
             f"(success within {trial.config.threshold_m * 1000:.0f} mm)"
         )
+        if result["identified"] is not None:
+            from pushbot.sessions.display import mechanics_text
+
+            print(f"identified: {mechanics_text(result['identified'])}")
         if request.json_out:
             from hardware.files import atomic_write_json
 

@@ -31,6 +31,9 @@ def test_the_headless_demo_calibrates_and_reaches_a_30_cm_target(tmp_path, capsy
     assert set(report) >= {"success", "pushes", "final_error_m", "recording"}
     assert report["success"] and report["pushes"] <= 14 and report["final_error_m"] < 0.03
     assert lines[-1] == f"recording: {report['recording']}"  # the path, printed last
+    # the default model (hybrid) identified the object's mechanics from the priors
+    assert report["identified"]["mu_contact"] > 0
+    assert any(line.startswith("identified: μ_c") for line in lines)
     assert any("hand-eye calibration in the stand-in" in line for line in lines)
     assert (out / "handeye.yaml").exists() and "handeye: handeye.yaml" in (
         out / "rig.yaml"

@@ -87,6 +87,7 @@ class Scene:
         self.pressure_centre: viser.IcosphereHandle = scene.add_icosphere(
             "/object/pressure_centre", radius=0.006, color=(160, 0, 200), visible=False
         )
+        self._top_z = self.table_z
         self._executed: list[np.ndarray] = []
         self._predicted: list[np.ndarray] = []
         self._plan: tuple[Trial, PlannedPush] | None = None
@@ -121,6 +122,7 @@ class Scene:
         a = look.arrays
         if a.get("points") is not None and len(a["points"]):
             self.points.points = a["points"].astype(np.float32)
+            self._top_z = float(np.max(a["points"][:, 2]))  # the object's top, for markers
             self.points.colors = np.asarray(a["point_colours"], np.uint8)
         ring = outline(look.view.mask, look.view.centre, self.table_z)
         self.outline.points = np.stack([ring[:-1], ring[1:]], axis=1)
@@ -142,7 +144,8 @@ class Scene:
         mechanics = trial.mechanics()
         if mechanics is not None:  # the identified pressure centre, a marker on the object
             x, y = mechanics["pressure_centre_m"]
-            self.pressure_centre.position = (x, y, self.table_z + NEXT_LIFT_M)
+            lift = max(self._top_z, self.table_z + NEXT_LIFT_M) + 0.004  # on top of the object
+            self.pressure_centre.position = (x, y, lift)
         self.pressure_centre.visible = mechanics is not None
 
     def show_uncertainty(self, on: bool) -> None:
