@@ -42,19 +42,19 @@ REGULARISATION = 0.3
 
 @dataclass(frozen=True)
 class StdCalibration:
-    """std_k = sqrt((residual · rms_k)² + (relative · |mean_k|)² + floor_k²), per component."""
+    """std_k = sqrt((residual · rms_k)² + (relative · |mean_k|)² + floor_k²), per component.
 
-    residual: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    relative: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    floor: tuple[float, float, float] = (0.001, 0.001, math.radians(1.0))
+    The defaults were chosen on the train split's fits (171 shards, 123,120 test pushes) by
+    `python scripts/calibrate_physics_std.py data/simpush_train`: there 75% of the errors fall
+    within 1σ and 90% within 2σ (heavier tails than a Gaussian's 68% / 95%).
+    """
+
+    residual: tuple[float, float, float] = (1.5, 1.5, 1.25)
+    relative: tuple[float, float, float] = (0.0, 0.0, 0.05)
+    floor: tuple[float, float, float] = (0.0003, 0.0003, math.radians(2.0))
 
 
-#: Chosen on the train split's fits (171 shards, 123,120 test pushes) by
-#: `python scripts/calibrate_physics_std.py data/simpush_train`: there 75% of the errors fall
-#: within 1σ and 90% within 2σ (heavier tails than a Gaussian's 68% / 95%).
-CALIBRATION = StdCalibration(
-    residual=(1.5, 1.5, 1.25), relative=(0.0, 0.0, 0.05), floor=(0.0003, 0.0003, math.radians(2.0))
-)
+CALIBRATION = StdCalibration()
 
 
 @dataclass(frozen=True)
@@ -62,7 +62,7 @@ class MechanicsFit:
     """The identified mechanics of one object, with what the fit knows of their uncertainty.
 
     ``cop`` (m), ``mu_contact``, ``c`` (m); ``*_std`` from the curvature of the fit's cost;
-    ``residual_rms`` (3,) the priors' RMS residual (m, m, rad); ``cost`` the final robust cost.
+    ``residual_rms`` (3,) the priors' RMS residual (m, m, rad).
     """
 
     polygon: np.ndarray
@@ -73,7 +73,6 @@ class MechanicsFit:
     mu_contact_std: float
     c_std: float
     residual_rms: np.ndarray
-    cost: float
     pusher_radius: float
 
     def as_dict(self) -> dict[str, float | list[float]]:
@@ -119,7 +118,15 @@ class _Problem:
     """The residuals of one object's priors as a function of normalised parameters
     p = (cop_x / ρ, cop_y / ρ, ln μ_c, ln(c / ρ)), for many p at once."""
 
-    def __init__(self, polygon, starts, ends, outcomes, radius, steps) -> None:  # noqa: ANN001
+    def __init__(
+        self,
+        polygon: np.ndarray,
+        starts: np.ndarray,
+        ends: np.ndarray,
+        outcomes: np.ndarray,
+        radius: float,
+        steps: int,
+    ) -> None:
         self.polygon, self.starts, self.ends = polygon, starts, ends
         self.outcomes, self.radius, self.steps = outcomes, radius, steps
         self.rho = mean_distance(polygon, (0.0, 0.0))
@@ -186,11 +193,10 @@ def fit_mechanics(
     grid = _grid(problem)
     grid_cost = np.sum(problem.residuals(grid) ** 2, axis=1)
     p = grid[np.argsort(grid_cost)[:starts_kept]]
-    p, cost, jac = _levenberg_marquardt(problem, p, iterations)
+    p, cost, r, jac = _levenberg_marquardt(problem, p, iterations)
     best = int(np.argmin(cost))
-    pb, jb = p[best], jac[best]
+    pb, jb, r = p[best], jac[best], r[best]
     # curvature of the cost at the optimum: Gauss-Newton covariance, scaled by the residual
-    r = problem.residuals(pb[None])[0]
     dof = max(len(r) - 4 - 4, 1)
     sigma2 = max(float(r[:-4] @ r[:-4]) / dof, 1.0)
     cov = np.linalg.pinv(jb.T @ jb) * sigma2
@@ -209,15 +215,14 @@ def fit_mechanics(
         mu_contact_std=float(mu[0] * p_std[2]),
         c_std=float(c[0] * p_std[3]),
         residual_rms=rms,
-        cost=float(cost[best]),
         pusher_radius=pusher_radius,
     )
 
 
 def _levenberg_marquardt(
     problem: _Problem, p: np.ndarray, iterations: int, h: float = 0.01
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Batched LM over K starts with forward-difference Jacobians; returns (p, cost, J)."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Batched LM over K starts with forward-difference Jacobians; returns (p, cost, r, J)."""
     k, n = p.shape
     damping = np.full(k, 1e-2)
     eye = np.eye(n)
@@ -244,7 +249,7 @@ def _levenberg_marquardt(
         jac = np.where(better[:, None, None], jac_new, jac)
         cost = np.where(better, cost_new, cost)
         damping = np.where(better, damping / 3.0, damping * 4.0)
-    return p, cost, jac
+    return p, cost, r, jac
 
 
 def predict_mechanics(

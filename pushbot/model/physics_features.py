@@ -63,8 +63,9 @@ def _build_one(task: tuple[Path, str, int, Path, int, int]) -> str:
     out = cache_path(directory, shape, config)
     if out.exists():
         try:
-            if int(np.load(out)["version"]) == CACHE_VERSION:
-                return "kept"
+            with np.load(out) as cache:
+                if int(cache["version"]) == CACHE_VERSION:
+                    return "kept"
         except (OSError, ValueError, KeyError):
             pass  # unreadable or old: made again
     cols = read_shard(path)
@@ -126,7 +127,8 @@ def cached_tuples(
     """Up to ``count`` of the shard's cached tuples, at random angles, physics attached."""
     path = cache_path(directory, shape, config)
     try:
-        cache = np.load(path)
+        with np.load(path) as stored:  # read whole, so the file is closed at once
+            cache = {key: stored[key] for key in stored.files}
         version = int(cache["version"])
     except (OSError, ValueError, KeyError) as err:
         raise DatasetError(

@@ -14,7 +14,8 @@ from typing import Literal
 import numpy as np
 
 from calibration.outline import mask_contour
-from pushbot.model.affordance import AffordancePredictor, representative_actions
+from pushbot.model.affordance import representative_actions
+from pushbot.model.predictors import Predictor
 
 PlannerKind = Literal["proposed", "baseline"]
 
@@ -76,7 +77,7 @@ class AffordanceMap:
 
 
 def build_map(
-    predictor: AffordancePredictor,
+    predictor: Predictor,
     mask: np.ndarray,
     metres_per_pixel: float,
     centre: tuple[float, float],

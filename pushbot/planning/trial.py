@@ -17,8 +17,9 @@ import numpy as np
 from calibration.outline import mask_contour
 from hardware.errors import InvalidInputError
 from hardware.topdown import METRES_PER_PIXEL
-from pushbot.model.affordance import AffordancePredictor, make_actions
+from pushbot.model.affordance import make_actions
 from pushbot.model.catalogue import PLANNERS
+from pushbot.model.predictors import Predictor
 from pushbot.planning.planner import (
     DEFAULT_CONFIG,
     AffordanceMap,
@@ -157,7 +158,7 @@ class Trial:
     def __init__(
         self,
         table: Table,
-        predictor: AffordancePredictor,
+        predictor: Predictor,
         priors: dict[str, Any],
         target: np.ndarray | Callable[[np.ndarray], np.ndarray],
         rng: np.random.Generator,
@@ -180,7 +181,7 @@ class Trial:
                              self.outcomes)  # fmt: skip
         self.amap = build_map(predictor, self.view.mask, METRES_PER_PIXEL, self.view.centre,
                               self.view.pose, config)  # fmt: skip
-        self._identified = _identified(predictor)
+        self._identified = predictor.identified()
         if kind == "oracle":
             if not isinstance(table, OracleTable):
                 raise InvalidInputError("the oracle planner needs the simulator's table")
@@ -261,7 +262,7 @@ class Trial:
             self.outcomes = np.vstack([self.outcomes, [*(back @ (new[:2] - self.pose[:2])), turn]])
             self.predictor.set_object(self.map_view.mask, METRES_PER_PIXEL, self.starts,
                                       self.ends, self.outcomes)  # fmt: skip
-            self._identified = _identified(self.predictor)
+            self._identified = self.predictor.identified()
             set_outcomes(self.amap, *self.predictor.predict(self.amap.starts, self.amap.ends),
                          self.config, table_axes=True)  # fmt: skip
         self.pose = np.array([new[0], new[1], self.pose[2] + turn])
@@ -275,14 +276,9 @@ class Trial:
                            tipped=self.tipped)  # fmt: skip
 
 
-def _identified(predictor: Any) -> dict[str, Any] | None:
-    identified = getattr(predictor, "identified", None)
-    return identified() if callable(identified) else None
-
-
 def run_trial(
     table: Table,
-    predictor: AffordancePredictor,
+    predictor: Predictor,
     target: np.ndarray | Callable[[np.ndarray], np.ndarray],
     rng: np.random.Generator,
     kind: str = "proposed",

@@ -30,7 +30,9 @@ def serve(
         for path in checkpoints:
             load_checkpoint(path)  # refuse a bad file before serving
             models[path.name] = path
-    models["physics"] = None  # the quasi-static model identified from the priors
+    from pushbot.model.predictors import PHYSICS
+
+    models[PHYSICS] = None  # the quasi-static model identified from the priors: no file
     out = out or Path("runs") / time.strftime("serve-%Y%m%d-%H%M%S")
     rig = build_rig(config)
     rig.connect()
