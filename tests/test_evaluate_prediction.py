@@ -153,3 +153,12 @@ def test_bench_train_splits_the_stream_from_the_step(tiny_dataset: Path, capsys)
     assert result["tuples_per_s"] <= min(result["stream_tuples_per_s"],
                                          result["step_tuples_per_s"])  # fmt: skip
     assert main(["bench", "train", "--data", str(tiny_dataset), "--model", "nope"]) == 2
+
+
+def test_bad_model_names_and_parts_are_one_line(tiny_dataset: Path, capsys) -> None:
+    assert main(["bench", "affordance", "--model", "nope"]) == 2
+    assert "unknown model 'nope'; one of physics, anp, hybrid" in capsys.readouterr().err
+    assert main(["evaluate", "prediction", "--data", str(tiny_dataset), "--part",
+                 "validation", "--no-progress"]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "--part validation needs --split train" in err and len(err.strip().splitlines()) == 1

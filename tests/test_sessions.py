@@ -135,8 +135,10 @@ def test_a_trial_with_the_physics_model_reports_and_records_what_it_identified(t
         assert entity in summary
     # a checkpoint for the physics model is refused before the rig connects
     assert main(["trial", "--config", str(SIM), "--priors", str(out), "--model", "physics",
-                 "--checkpoint", str(tmp_path / "x.pt")]) == 2  # fmt: skip
+                 "--checkpoint", str(tmp_path / "x.pt"), "--out",
+                 str(out / "trial-bad")]) == 2  # fmt: skip
     assert "takes no checkpoint" in capsys.readouterr().err
+    assert not (out / "trial-bad").exists()
 
 
 def test_a_recording_reads_back_with_reruns_reader(tmp_path):

@@ -125,6 +125,9 @@ def _prediction(args: argparse.Namespace) -> int:
 
     refs = [] if args.models.strip() == "none" else [m for m in args.models.split(",") if m]
     check_positive(args.tuples_per_config, "--tuples-per-config")
+    if args.part == "validation" and args.split != "train":
+        raise InvalidInputError("--part validation needs --split train (the configurations "
+                                "training holds out are of the train shapes)")  # fmt: skip
     report = evaluate_prediction(
         args.data, args.checkpoints or [None], refs, args.split, args.tuples_per_config,
         args.seed, progress=not args.no_progress, part=args.part,

@@ -115,9 +115,6 @@ def _trial(args: argparse.Namespace) -> int:
         raise InvalidInputError("--distance must be within 0.02..1 m")
     if args.target is not None:
         check_trial_target(args.config, args.target)
-    from pushbot.model.predictors import load_predictor
-
-    load_predictor(args.model, args.checkpoint)  # a bad file or name before the rig connects
     result = trial_job(args.config, args.priors, out, args.target, args.distance, args.planner,
                        args.max_steps, args.threshold, args.checkpoint, args.resume,
                        args.seed, args.model)  # fmt: skip

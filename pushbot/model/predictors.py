@@ -48,7 +48,6 @@ class PhysicsPredictor:
     rolls the fitted model out. Needs no checkpoint."""
 
     name = PHYSICS
-    label = "physics (quasi-static model identified from the priors, no checkpoint)"
     has_uncertainty = True
 
     def __init__(self) -> None:
@@ -96,7 +95,12 @@ def load_predictor(model: str | None = None, checkpoint: Path | None = None) -> 
         return PhysicsPredictor()
     from pushbot.errors import CheckpointError
     from pushbot.model.affordance import AffordancePredictor
+    from pushbot.model.catalogue import TRAINABLE_SUMMARIES
     from pushbot.model.checkpoint import checkpoint_label, load_checkpoint
+
+    if model is not None and model not in TRAINABLE_SUMMARIES:
+        raise InvalidInputError(f"unknown model {model!r}; one of {PHYSICS}, "
+                                f"{', '.join(TRAINABLE_SUMMARIES)}")  # fmt: skip
 
     loaded = load_checkpoint(checkpoint)
     if model is not None and loaded.name != model:

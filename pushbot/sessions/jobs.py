@@ -73,8 +73,8 @@ def trial_job(
     from pushbot.planning.planner import DEFAULT_CONFIG
 
     priors = open_priors(priors_dir)
+    predictor = load_predictor(model, checkpoint)  # a bad file or name: nothing made yet
     prepare_session(out, "trial", resume)
-    predictor = load_predictor(model, checkpoint)
     settings = replace(DEFAULT_CONFIG, max_steps=max_steps, threshold_m=threshold)
     rig, table = connected_table(config)
     recorder = Recorder(out / "recording.rrd", f"trial-{out.name}", rig.config.safety)
