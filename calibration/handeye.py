@@ -105,9 +105,9 @@ def collect_views(
     views, skipped = [], {}
     iterator = poses
     if progress:
-        from tqdm import tqdm
+        from hardware.progress import progress_bar
 
-        iterator = tqdm(poses, desc="board views", unit="pose")
+        iterator = progress_bar(poses, desc="board views", unit="pose")
     for i, pose in enumerate(iterator):
         pusher.move_to(pose, pusher.travel_speed)
         frame = camera.read()

@@ -112,6 +112,6 @@ def _same_view(a: np.ndarray, b: np.ndarray) -> bool:
 def _progress(items, enabled: bool):  # noqa: ANN001, ANN202
     if not enabled:
         return items
-    from tqdm import tqdm
+    from hardware.progress import progress_bar
 
-    return tqdm(list(items), desc="detecting the board", unit="image")
+    return progress_bar(list(items), desc="detecting the board", unit="image")

@@ -12,7 +12,6 @@ depends only on (seed, shape, configuration), never on the worker that made it.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Iterable, Sequence
@@ -25,7 +24,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from hardware.errors import InvalidInputError
-from hardware.files import atomic_write
+from hardware.files import atomic_write, strict_json
 from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
 from sim_backend.errors import DatasetError
 from sim_backend.geometry import (
@@ -261,7 +260,7 @@ def write_manifest(plan: GenerationPlan, previous: dict[str, Any] | None) -> dic
             }
     manifest["shapes"] = shapes
     manifest["shards"] = shards
-    text = json.dumps(manifest, indent=1)
+    text = strict_json(manifest, indent=1)
     plan.out.mkdir(parents=True, exist_ok=True)
     atomic_write(plan.out / "manifest.json", lambda tmp: Path(tmp).write_text(text), durable=True)
     return manifest
@@ -296,9 +295,9 @@ def generate(
 
 
 def _progress(total: int, enabled: bool) -> Any:
-    from tqdm import tqdm
+    from hardware.progress import progress_bar
 
-    return tqdm(total=total, unit="push", disable=not enabled, smoothing=0.05, dynamic_ncols=True)
+    return progress_bar(None, enabled, total=total, unit="push", smoothing=0.05, dynamic_ncols=True)
 
 
 def _run(tasks: Sequence[ShardTask], workers: int, backend: str) -> Iterable[tuple[str, int]]:

@@ -119,9 +119,9 @@ def evaluate_planning(
 def _bar(iterable: Any, total: int, enabled: bool) -> Any:
     if not enabled:
         return iterable
-    from tqdm import tqdm
+    from hardware.progress import progress_bar
 
-    return tqdm(iterable, total=total, desc="planning trials", unit="trial")
+    return progress_bar(iterable, total=total, desc="planning trials", unit="trial")
 
 
 def _stats(entries: Sequence[dict[str, Any]], max_steps: int) -> dict[str, Any]:

@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from hardware.errors import InvalidInputError
+from hardware.progress import progress_bar
 from pushbot.model.checkpoint import LoadedModel, Normalisation, load_checkpoint
 from pushbot.model.physics_features import attach_physics
 from pushbot.model.registry import REFERENCES
@@ -135,7 +135,7 @@ def evaluate_prediction(
     # Tuples are built at the finest representation any model needs; one set per resolution.
     reps = {m.representation for _, m in loaded} or {RepresentationConfig()}
     need_physics = "physics" in references or any(m.model.needs_physics for _, m in loaded)
-    for shape, config, path in tqdm(shards, desc="evaluate", unit="shard", disable=not progress):
+    for shape, config, path in progress_bar(shards, progress, desc="evaluate", unit="shard"):
         cols = read_shard(path)
         per_rep = {
             rep: shard_tuples(

@@ -69,9 +69,9 @@ def evaluate_tipping(
     rows: list[dict[str, Any]] = []
     bar = None
     if progress:
-        from tqdm import tqdm
+        from hardware.progress import progress_bar
 
-        bar = tqdm(total=len(tasks), desc="configurations", unit="config")
+        bar = progress_bar(total=len(tasks), desc="configurations", unit="config")
     pool = mp.get_context("fork").Pool(workers) if workers > 1 else None
     try:
         for result in pool.imap(_run, tasks) if pool else map(_run, tasks):

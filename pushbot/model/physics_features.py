@@ -97,7 +97,7 @@ def build_cache(
     progress: bool = True,
 ) -> dict[str, int]:
     """Fit ``tuples`` tuples of every shard of ``split``; resumable (kept shards are skipped)."""
-    from tqdm import tqdm
+    from hardware.progress import progress_bar
 
     tasks = [(Path(directory), shape, config, path, tuples, seed)
              for shape, config, path in select_shards(Path(directory), split)]  # fmt: skip
@@ -105,11 +105,11 @@ def build_cache(
     if workers > 1:
         with mp.get_context("fork").Pool(workers) as pool:
             results = pool.imap_unordered(_build_one, tasks)
-            for r in tqdm(results, total=len(tasks), desc="physics fits", unit="shard",
-                          disable=not progress):  # fmt: skip
+            for r in progress_bar(results, progress, total=len(tasks), desc="physics fits",
+                                  unit="shard"):  # fmt: skip
                 counts[r] += 1
     else:
-        for task in tqdm(tasks, desc="physics fits", unit="shard", disable=not progress):
+        for task in progress_bar(tasks, progress, desc="physics fits", unit="shard"):
             counts[_build_one(task)] += 1
     return counts
 

@@ -26,6 +26,7 @@ from tqdm import tqdm
 
 from hardware.errors import InvalidInputError
 from hardware.files import atomic_write
+from hardware.progress import progress_bar
 from pushbot.errors import CheckpointError
 from pushbot.model.checkpoint import (
     Normalisation,
@@ -297,8 +298,8 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
         stream = stream_tuples(fit_shards, rep, seed=cfg.seed * 100_003 + epoch,
                                tuples_per_config=cfg.tuples_per_config,
                                physics=model.needs_physics)  # fmt: skip
-        bar = tqdm(total=per_epoch, desc=f"epoch {epoch}/{cfg.epochs}", unit="batch",
-                   disable=not cfg.progress or rank != 0, leave=False)  # fmt: skip
+        bar = progress_bar(total=per_epoch, desc=f"epoch {epoch}/{cfg.epochs}", unit="batch",
+                           enabled=cfg.progress and rank == 0, leave=False)  # fmt: skip
         losses: list[float] = []
         for step, chunk in enumerate(batches(stream, batch_size)):
             if step >= per_epoch:

@@ -76,9 +76,9 @@ class ProgressObserver(Observer):
     """A progress bar over a session's pushes."""
 
     def __init__(self, total: int, desc: str) -> None:
-        from tqdm import tqdm
+        from hardware.progress import progress_bar
 
-        self.bar = tqdm(total=total, desc=desc, unit="push")
+        self.bar = progress_bar(total=total, desc=desc, unit="push")
 
     def start(self, done: int, total: int) -> None:
         """A resumed session: `done` of `total` already made."""

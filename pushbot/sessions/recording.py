@@ -287,10 +287,11 @@ def read_summary(path: Path) -> list[dict[str, Any]]:
 
 
 def summary_table(rows: list[dict[str, Any]]) -> str:
-    """The pushes as an aligned text table (mm and degrees; `!` marks an interrupted push)."""
+    """The pushes as an aligned text table (mm and degrees; `!` marks an interrupted push).
+    Columns are two spaces apart, so that names of several words read as one column."""
     header = (
-        f"{'push':>4} {'phase':<6} {'angle°':>7} {'pred dx,dy mm':>15} {'pred dθ°':>8} "
-        f"{'meas dx,dy mm':>15} {'meas dθ°':>8} {'cost':>6} {'to target mm':>12}"
+        f"{'push':>4}  {'phase':<6}  {'angle°':>6}  {'pred dx,dy mm':>13}  {'pred dθ°':>8}  "
+        f"{'meas dx,dy mm':>13}  {'meas dθ°':>8}  {'cost':>5}  {'remaining mm':>12}"
     )
     lines = [header, "-" * len(header)]
 
@@ -307,11 +308,11 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
 
     for r in rows:
         lines.append(
-            f"{r.get('push', 0):>4} {phase(r):<6} {num(r.get('angle_deg'), '+.0f'):>7} "
-            f"{mm(r.get('predicted_dx'), r.get('predicted_dy')):>15} "
-            f"{num(r.get('predicted_dtheta_deg'), '+.1f'):>8} "
-            f"{mm(r.get('measured_dx'), r.get('measured_dy')):>15} "
-            f"{num(r.get('measured_dtheta_deg'), '+.1f'):>8} {num(r.get('cost'), '.2f'):>6} "
+            f"{r.get('push', 0):>4}  {phase(r):<6}  {num(r.get('angle_deg'), '+.0f'):>6}  "
+            f"{mm(r.get('predicted_dx'), r.get('predicted_dy')):>13}  "
+            f"{num(r.get('predicted_dtheta_deg'), '+.1f'):>8}  "
+            f"{mm(r.get('measured_dx'), r.get('measured_dy')):>13}  "
+            f"{num(r.get('measured_dtheta_deg'), '+.1f'):>8}  {num(r.get('cost'), '.2f'):>5}  "
             f"{num((r.get('distance_m') or float('nan')) * 1000, '.0f'):>12}"
         )
     return "\n".join(lines)
