@@ -112,8 +112,9 @@ def save_handeye(path: Path, calibration: HandEyeCalibration) -> None:
 
 
 def load_intrinsics(path: Path, image_size: tuple[int, int] | None = None) -> IntrinsicsCalibration:
-    """Read an intrinsics file; refuse one made for another `image_size` (width, height)."""
-    doc = _read(path, "intrinsics")
+    """Read an intrinsics file (pushbot's YAML, or an autolab `.intr` JSON as the real
+    recordings carry); refuse one made for another `image_size` (width, height)."""
+    doc = _read(path, "intrinsics", _from_autolab_intr)
     size = _size(doc, path, image_size)
     K = _matrix(doc, "camera_matrix", (3, 3), path)
     pinhole = abs(K[0, 1]) < 1e-9 and abs(K[1, 0]) < 1e-9 and list(K[2]) == [0.0, 0.0, 1.0]
@@ -177,7 +178,32 @@ def rigid_problem(T: np.ndarray, tolerance: float = 1e-6) -> str | None:
     return None
 
 
-def _read(path: Path, kind: str) -> dict[str, Any]:
+#: What each kind of file may also be, besides pushbot's own YAML.
+OTHER_FORMATS = {"intrinsics": "an autolab .intr JSON (_fx, _fy, _cx, _cy, _width, _height)"}
+
+
+def _from_autolab_intr(doc: Any, path: Path) -> dict[str, Any] | None:
+    """An autolab (perception) `.intr` document as pushbot's intrinsics document, or None."""
+    keys = ("_fx", "_fy", "_cx", "_cy", "_width", "_height")
+    if not isinstance(doc, dict) or not all(k in doc for k in keys):
+        return None
+    if not all(_finite(doc[k]) for k in keys) or not _finite(doc.get("_skew", 0.0)):
+        raise ConfigError(f"{path}: an autolab .intr whose {', '.join(keys)} are not all numbers")
+    if doc.get("_skew", 0.0) != 0.0:
+        raise ConfigError(f"{path}: skew {doc['_skew']}; pushbot's camera model has none")
+    return {
+        "kind": "intrinsics",
+        "format_version": FORMAT_VERSION,
+        "image_size": [doc["_width"], doc["_height"]],
+        "camera_matrix": [[doc["_fx"], 0.0, doc["_cx"]], [0.0, doc["_fy"], doc["_cy"]],
+                          [0.0, 0.0, 1.0]],  # fmt: skip
+        "distortion": [],
+        "distortion_model": "none",
+        "method": f"autolab .intr ({doc.get('_frame', 'no frame')})",
+    }
+
+
+def _read(path: Path, kind: str, convert: Any = None) -> dict[str, Any]:
     try:
         doc = yaml.safe_load(Path(path).read_text())
     except FileNotFoundError:
@@ -186,9 +212,17 @@ def _read(path: Path, kind: str) -> dict[str, Any]:
         raise ConfigError(
             f"{path}: not a readable YAML calibration file ({type(exc).__name__})"
         ) from None
+    converted = convert(doc, path) if convert else None
+    if converted is not None:
+        return converted
     if not isinstance(doc, dict) or doc.get("kind") != kind:
         found = doc.get("kind") if isinstance(doc, dict) else type(doc).__name__
-        raise ConfigError(f"{path}: not a {kind} calibration file (kind: {found!r})")
+        also = f", or {OTHER_FORMATS[kind]}" if kind in OTHER_FORMATS else ""
+        raise ConfigError(
+            f"{path}: not {'an' if kind[0] in 'aeiou' else 'a'} {kind} calibration file (kind: "
+            f"{found!r}); pushbot reads its own "
+            f"YAML (kind: {kind}){also}"
+        )
     version = doc.get("format_version")
     if version != FORMAT_VERSION:
         raise ConfigError(f"{path}: format_version {version!r}; pushbot reads {FORMAT_VERSION}")
