@@ -12,6 +12,7 @@ from typing import Literal
 from hardware.config import CameraConfig, PusherConfig
 from hardware.config_schema import require
 from hardware.registry import register_world
+from sim_backend.properties import INERTIA_RATIO_RANGE, SUPPORTED_FRICTION, SUPPORTED_MASS_KG
 
 #: The top-level section of the world the simulated devices share.
 SCENE = "scene"
@@ -121,8 +122,12 @@ class SceneConfig:
     def __post_init__(self) -> None:
         require(abs(self.pose[0]) <= 2 and abs(self.pose[1]) <= 2, "pose", "x, y within ±2 m")
         require(all(abs(c) <= 0.2 for c in self.com), "com", "x, y within ±0.2 m")
-        require(0.01 <= self.inertia_ratio <= 100, "inertia_ratio", "must be within 0.01..100")
+        r_lo, r_hi = INERTIA_RATIO_RANGE
+        require(r_lo <= self.inertia_ratio <= r_hi, "inertia_ratio",
+                f"must be within {r_lo:g}..{r_hi:g}")  # fmt: skip
         require(abs(self.pose[2]) <= 360, "pose", "yaw within ±360°")
-        require(0.01 <= self.mass <= 10.0, "mass", "must be within 0.01..10 kg")
+        lo, hi = SUPPORTED_MASS_KG
+        require(lo <= self.mass <= hi, "mass", f"must be within {lo:g}..{hi:g} kg")
+        f_lo, f_hi = SUPPORTED_FRICTION
         for key in ("surface_friction", "contact_friction"):
-            require(0.01 <= getattr(self, key) <= 2.0, key, "must be within 0.01..2")
+            require(f_lo <= getattr(self, key) <= f_hi, key, f"must be within {f_lo:g}..{f_hi:g}")

@@ -11,6 +11,10 @@ from shapely.geometry import Point, Polygon
 SURFACE_FRICTIONS: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
 CONTACT_FRICTIONS: tuple[float, ...] = (0.5, 1.0)
 MASS_RANGE_KG: tuple[float, float] = (0.05, 0.40)
+#: What the simulator accepts beyond the dataset's draws (a scene's, a single push's), kg.
+SUPPORTED_MASS_KG: tuple[float, float] = (0.01, 10.0)
+#: Friction coefficients it accepts (table and pusher).
+SUPPORTED_FRICTION: tuple[float, float] = (0.01, 2.0)
 INERTIA_RATIO_RANGE: tuple[float, float] = (0.01, 100.0)
 COMS_PER_SHAPE = 10
 COMBINATIONS_PER_SHAPE = 40

@@ -15,7 +15,8 @@ from sim_backend.planar import DATASET_SETTINGS, SimSettings
 from sim_backend.properties import (
     CONTACT_FRICTIONS,
     INERTIA_RATIO_RANGE,
-    MASS_RANGE_KG,
+    SUPPORTED_FRICTION,
+    SUPPORTED_MASS_KG,
     ObjectProperties,
 )
 from sim_backend.shapes import Shape
@@ -42,16 +43,17 @@ class PushRequest:
 
 def check_properties(props: ObjectProperties, shape: Shape) -> None:
     """Refuse properties outside the simulator's supported range, naming the value."""
-    lo, hi = MASS_RANGE_KG
-    if not 0.2 * lo <= props.mass <= 5 * hi:
-        raise InvalidInputError(f"--mass {props.mass} kg is outside [{0.2 * lo}, {5 * hi}] kg")
+    lo, hi = SUPPORTED_MASS_KG
+    if not lo <= props.mass <= hi:
+        raise InvalidInputError(f"--mass {props.mass:g} kg is not within {lo:g}..{hi:g} kg")
+    f_lo, f_hi = SUPPORTED_FRICTION
     for name, mu in (("surface", props.surface_friction), ("contact", props.contact_friction)):
-        if not 0.0 < mu <= 2.0:
-            raise InvalidInputError(f"--{name}-friction {mu} is not within (0, 2]")
+        if not f_lo <= mu <= f_hi:
+            raise InvalidInputError(f"--{name}-friction {mu:g} is not within {f_lo:g}..{f_hi:g}")
     r_lo, r_hi = INERTIA_RATIO_RANGE
     if not r_lo <= props.inertia_ratio <= r_hi:
         raise InvalidInputError(
-            f"--inertia-ratio {props.inertia_ratio} is outside [{r_lo}, {r_hi}]"
+            f"--inertia-ratio {props.inertia_ratio:g} is not within {r_lo:g}..{r_hi:g}"
         )
     from shapely.geometry import Point, Polygon
 

@@ -118,6 +118,33 @@ def test_mask_contour_is_counter_clockwise_on_the_outline():
     assert np.all(polygon >= low) and np.all(polygon <= high)
 
 
+def test_prior_pushes_near_the_workspace_edge_turn_inward():
+    from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
+    from pushbot.planning.trial import View, plan_prior
+
+    centre = (0.50, 0.0)  # the object 5 cm from the box's +x edge (x up to 0.55)
+    vertices = get_shape("rect_10x8").vertices + centre
+    mask = rasterize_polygon(vertices, METRES_PER_PIXEL, MASK_SIZE, centre)
+    view = View(mask, centre, np.array([*centre, 0.0]))
+    box = ((0.0, -0.3), (0.55, 0.3))
+    free, kept = [], []
+    for seed in range(60):
+        for out, keep in ((free, None), (kept, box)):
+            prior = plan_prior(view, np.random.default_rng(seed), keep)
+            out.append((prior.end - prior.start)[0])
+    # without the box about a third of the pushes drive it towards +x; with it none does
+    assert sum(dx > 0.005 for dx in free) > 10
+    assert not any(dx > 0.0 for dx in kept)
+    # in the middle of the box the draw is the paper's, unchanged
+    middle = View(rasterize_polygon(get_shape("rect_10x8").vertices + (0.2, 0.0),
+                                    METRES_PER_PIXEL, MASK_SIZE, (0.2, 0.0)),
+                  (0.2, 0.0), np.array([0.2, 0.0, 0.0]))  # fmt: skip
+    for seed in range(10):
+        a = plan_prior(middle, np.random.default_rng(seed))
+        b = plan_prior(middle, np.random.default_rng(seed), box)
+        assert np.allclose(a.start, b.start) and np.allclose(a.end, b.end)
+
+
 @pytest.fixture(scope="module")
 def predictor():
     return AffordancePredictor.from_checkpoint()

@@ -88,12 +88,35 @@ class PlannedPrior:
     end: np.ndarray
 
 
-def plan_prior(view: View, rng: np.random.Generator) -> PlannedPrior:
+def plan_prior(
+    view: View, rng: np.random.Generator, keep_within: tuple[Any, Any] | None = None
+) -> PlannedPrior:
+    """A random prior push. With `keep_within` ((x0, y0), (x1, y1), table frame), a push whose
+    direction would carry the object's far side out of that box is drawn again (up to 50
+    times): inside the box the draw is the paper's, near its edge the pushes turn inward, so a
+    session does not push the object out of the camera's and the arm's reach."""
     polygon = mask_contour(view.mask, METRES_PER_PIXEL, view.centre)
-    contact, normal = perimeter_points(polygon, rng.uniform(0, 1, 1))
-    angle = math.radians(rng.uniform(-60.0, 60.0))
-    actions = make_actions(contact, normal, np.array([angle]), PUSH_LENGTH_M)
+    radius = float(np.linalg.norm(polygon - view.pose[:2], axis=1).max())
+    for _ in range(50):
+        contact, normal = perimeter_points(polygon, rng.uniform(0, 1, 1))
+        angle = math.radians(rng.uniform(-60.0, 60.0))
+        actions = make_actions(contact, normal, np.array([angle]), PUSH_LENGTH_M)
+        if keep_within is None or _keeps_within(view.pose[:2], actions, radius, keep_within):
+            break
     return PlannedPrior(contact[0], normal[0], angle, actions.starts[0], actions.ends[0])
+
+
+def _keeps_within(centroid: np.ndarray, actions: Any, radius: float, box: tuple[Any, Any]) -> bool:
+    """Whether moving the object by the push (at most its length, along it) keeps all of it in
+    `box`, or at least brings it nearer the box's centre."""
+    lo, hi = np.asarray(box[0], float), np.asarray(box[1], float)
+    step = actions.ends[0] - actions.starts[0]
+    step = PUSH_LENGTH_M * step / max(float(np.linalg.norm(step)), 1e-12)
+    after = centroid + step
+    if np.all(after - radius >= lo) and np.all(after + radius <= hi):
+        return True
+    middle = (lo + hi) / 2
+    return bool(np.linalg.norm(after - middle) < np.linalg.norm(centroid - middle) - 1e-3)
 
 
 def express_priors(
@@ -114,14 +137,14 @@ def express_priors(
 
 
 def collect_priors(
-    table: Table, rng: np.random.Generator, count: int = 12
+    table: Table, rng: np.random.Generator, count: int = 12, keep_within: Any = None
 ) -> dict[str, np.ndarray]:
     """`count` prior pushes, expressed in the frame of the object as it is after the last one
     (the map's pose); "view" is that last view."""
     records = []
     for _ in range(count):
         before = table.observe()
-        prior = plan_prior(before, rng)
+        prior = plan_prior(before, rng, keep_within)
         table.push(prior.contact, prior.normal, prior.angle, PUSH_LENGTH_M)
         after = table.observe()
         records.append((before.pose, prior.start, prior.end, after.pose))

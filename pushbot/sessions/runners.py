@@ -59,6 +59,20 @@ def prepare_session(directory: Path, kind: str, resume: bool) -> None:
                                 "--resume or choose another directory")  # fmt: skip
 
 
+#: How far inside the workspace's x, y limits a prior push keeps the whole object (m): the
+#: camera, clamped to the workspace, must still see all of it.
+REACH_MARGIN_M = 0.03
+
+
+def reach_box(table: RigTable) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The table-frame box prior pushes keep the object in: the safety workspace's x, y, less
+    a margin."""
+    limits = table.rig.config.safety
+    lo = (limits.workspace_min[0] + REACH_MARGIN_M, limits.workspace_min[1] + REACH_MARGIN_M)
+    hi = (limits.workspace_max[0] - REACH_MARGIN_M, limits.workspace_max[1] - REACH_MARGIN_M)
+    return lo, hi
+
+
 def look(table: RigTable) -> Look:
     """Observe, and keep the frame's arrays (colour, depth, masks, points) for the record."""
     return look_from_last(table, table.observe())
@@ -210,7 +224,8 @@ def collect_priors_session(
     valid = sum(not r.get("interrupted") for r in done)
     current_path = None  # the latest look's file: the next push's before view
     while valid < pushes and should_continue():
-        prior = plan_prior(current.view, np.random.default_rng([seed, index]))
+        prior = plan_prior(current.view, np.random.default_rng([seed, index]),
+                           reach_box(table))  # fmt: skip
         started = _start(log, table, PRIOR, index, current, current_path, prior)
         try:
             table.push(prior.contact, prior.normal, prior.angle, PUSH_LENGTH_M)
@@ -240,6 +255,11 @@ def session_priors(log: SessionLog, reference: np.ndarray) -> dict[str, np.ndarr
 
 def open_priors(directory: Path) -> SessionLog:
     """An existing prior-push session, for a trial."""
+    if not (Path(directory) / META_FILE).is_file():
+        raise InvalidInputError(
+            f"{directory}: not a prior-push session (no {META_FILE}); make one with "
+            "pushbot collect-priors --out DIR"
+        )
     return SessionLog(directory, {"kind": "priors"}, resume=True)
 
 

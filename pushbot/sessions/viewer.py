@@ -12,6 +12,14 @@ from pathlib import Path
 from hardware.errors import InvalidInputError
 
 
+def has_display() -> bool:
+    """Whether a native window can open: always on macOS and Windows, an X11 or Wayland
+    display elsewhere."""
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def open_viewer(recording: Path, web: bool = False, port: int = 9090) -> int:
     """Run rerun's viewer on `recording` until it is closed (or Ctrl-C); its exit code."""
     viewer = [sys.executable, "-m", "rerun", str(recording)]
@@ -23,6 +31,11 @@ def open_viewer(recording: Path, web: bool = False, port: int = 9090) -> int:
         proxy = urllib.parse.quote(f"rerun+http://localhost:{grpc}/proxy", safe="")
         print(f"rerun web viewer: http://127.0.0.1:{port}?url={proxy} (Ctrl-C to stop)")
     else:
+        if not has_display():
+            raise InvalidInputError(
+                "no display to open rerun's native viewer on (DISPLAY and WAYLAND_DISPLAY are "
+                f"not set): serve it to a browser instead, pushbot review {recording} --web"
+            )
         print(f"opening the rerun viewer: {' '.join(viewer)}")
     # its own process group: rerun's launcher starts the viewer as a child of its own, and
     # Ctrl-C here must stop both

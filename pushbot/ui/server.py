@@ -42,11 +42,16 @@ def check_port(port: int) -> None:
 
 
 def open_server(host: str, port: int) -> viser.ViserServer:
-    """`make_server`, with a port that cannot be had as one line (exit code 2)."""
+    """`make_server` on exactly `port`: one in use (viser would quietly take the next free one)
+    or otherwise unavailable is one line (exit code 2)."""
     try:
-        return make_server(host, port)
+        server = make_server(host, port)
     except OSError as exc:
         raise InvalidInputError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
+    if server.get_port() != port:
+        stop_server(server)
+        raise InvalidInputError(f"port {port} is in use on {host}: give another with --port")
+    return server
 
 
 def operator_url(host: str, port: int, token: str | None) -> str:
