@@ -7,7 +7,8 @@ pushes; then the planner pushes the object to a target 30 cm away, all recorded 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import secrets
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -128,7 +129,8 @@ class DemoRequest:
     """What `pushbot demo` was asked for (see its --help)."""
 
     headless: bool = False
-    seed: int = 0
+    #: None: drawn by `check_demo` (and printed, so that the run can be repeated)
+    seed: int | None = None
     object: str | None = None
     polygon: Path | None = None
     target: str | None = None
@@ -142,18 +144,32 @@ class DemoRequest:
 
     @property
     def directory(self) -> Path:
-        return self.out or Path("runs") / f"demo-{self.seed}"
+        return self.out or fresh_directory(Path("runs"), f"demo-{self.seed}")
 
     @property
     def recording(self) -> Path:
         return self.record or self.directory / "demo.rrd"
 
 
-def check_demo(request: DemoRequest) -> None:
-    """Refuse what cannot work before anything starts (one line each, exit code 2)."""
+def fresh_directory(parent: Path, name: str) -> Path:
+    """`parent/name`, or the first of `name-2`, `name-3`, ... that does not exist yet."""
+    path, n = parent / name, 1
+    while path.exists():
+        n += 1
+        path = parent / f"{name}-{n}"
+    return path
+
+
+def check_demo(request: DemoRequest) -> DemoRequest:
+    """Refuse what cannot work before anything starts (one line each, exit code 2); the request
+    with its seed drawn (if none was given) and its run directory fixed."""
     from pushbot.sessions.targets import parse_target
     from pushbot.ui.server import check_port
 
+    if request.seed is None:
+        request = replace(request, seed=secrets.randbelow(100_000))
+    if request.out is None:
+        request = replace(request, out=request.directory)
     check_port(request.port)
     if request.target:  # the demo's table is known: an unreachable target is refused now
         parse_target(request.target, *WORKSPACE)
@@ -170,6 +186,7 @@ def check_demo(request: DemoRequest) -> None:
     for parent in {recording.parent, *([request.json_out.parent] if request.json_out else [])}:
         if parent.exists() and not parent.is_dir():
             raise InvalidInputError(f"{parent} is a file: it cannot hold the demo's output")
+    return request
 
 
 def run_demo(request: DemoRequest) -> dict[str, Any]:
@@ -182,6 +199,9 @@ def run_demo(request: DemoRequest) -> dict[str, Any]:
     from pushbot.ui.serve import wait_for_interrupt
     from pushbot.ui.server import check_host, open_server, operator_url, stop_server
 
+    if request.seed is None or request.out is None:
+        request = check_demo(request)
+    assert request.seed is not None
     out, recording = request.directory, request.recording
     obj = pick_object(request.seed, request.object, request.polygon)
     server = ui = token = None
@@ -189,6 +209,7 @@ def run_demo(request: DemoRequest) -> dict[str, Any]:
         token = check_host(request.host, request.token)
         server = open_server(request.host, request.port)  # before the minute of set-up
         print(f"pushbot UI: {operator_url(request.host, server.get_port(), token)}", flush=True)
+    print(f"seed {request.seed} (repeat this run with --seed {request.seed}); run directory {out}")
     print(f"object: {obj.describe()}")
     config, report = calibrate(out, obj)
     r = report["residuals"]
@@ -254,7 +275,6 @@ def run_demo(request: DemoRequest) -> dict[str, Any]:
         if request.json_out:
             from hardware.files import atomic_write_json
 
-            request.json_out.parent.mkdir(parents=True, exist_ok=True)
             atomic_write_json(request.json_out, result)
         if server is not None and not request.exit_when_done:
             print("the UI stays up for review; Ctrl-C to stop")
@@ -276,4 +296,8 @@ def _raise_fault(operator: Any) -> None:
     from pushbot.errors import SessionFault
 
     if isinstance(operator.error, SessionFault):
-        raise operator.error
+        # the sessions' advice (re-run with --resume) is not the demo's: it has no --resume
+        text = str(operator.error).replace(
+            "fix the cause and re-run with --resume", "run the demo again (another --seed)"
+        )
+        raise SessionFault(text) from None

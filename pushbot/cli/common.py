@@ -4,6 +4,7 @@ checks, and writing a report."""
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +21,14 @@ Subparsers = Any
 
 
 class Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """Examples keep their line breaks; defaults are shown."""
+    """Examples keep their line breaks; defaults are shown once: not where the help already
+    says its default, nor where there is none (None, off, empty)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text or action.default in (None, False, [], argparse.SUPPRESS):
+            return text
+        return super()._get_help_string(action) or text
 
 
 class Parser(argparse.ArgumentParser):
@@ -34,6 +42,35 @@ def add_group(groups: Subparsers, name: str, help: str, **kwargs: Any) -> Subpar
     """A command group (`pushbot NAME COMMAND`); its sub-command set."""
     group = groups.add_parser(name, help=help, formatter_class=Formatter, **kwargs)
     return group.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+
+def output_file(text: str) -> Path:
+    """An argparse type for a file the command writes: checked before any work starts."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path} is a directory, not a file")
+    _writable_folder(path.parent, must_exist=True)
+    return path
+
+
+def output_dir(text: str) -> Path:
+    """An argparse type for a directory the command writes into (made if missing)."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path} is a file, not a directory")
+    _writable_folder(path if path.exists() else path.parent, must_exist=False)
+    return path
+
+
+def _writable_folder(folder: Path, must_exist: bool) -> None:
+    while not folder.exists():
+        if must_exist:
+            raise argparse.ArgumentTypeError(f"the folder {folder} does not exist")
+        folder = folder.parent
+    if not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"{folder} is a file, not a directory")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"{folder} is not writable")
 
 
 def check_seed(seed: int) -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from hardware.errors import InvalidInputError
 from hardware.files import strict_json
-from pushbot.cli.common import Formatter, Subparsers, add_group
+from pushbot.cli.common import Formatter, Subparsers, add_group, output_dir
 
 
 def register(groups: Subparsers) -> None:
@@ -22,7 +22,7 @@ def register(groups: Subparsers) -> None:
         epilog="example:\n  pushbot dataset generate --out data/simpush --shapes train "
         "--configs 4 --workers 2",
     )
-    gen.add_argument("--out", type=Path, required=True, help="dataset directory")
+    gen.add_argument("--out", type=output_dir, required=True, help="dataset directory")
     gen.add_argument(
         "--shapes",
         default=None,

@@ -13,6 +13,7 @@ from pushbot.cli.common import (
     Subparsers,
     add_group,
     check_positive,
+    output_file,
     write_json,
     write_report,
 )
@@ -44,8 +45,8 @@ def register(groups: Subparsers) -> None:
                       "between models without the test shapes)")  # fmt: skip
     pred.add_argument("--tuples-per-config", type=int, default=50)
     pred.add_argument("--seed", type=int, default=0)
-    pred.add_argument("--json", type=Path, help="write the report as JSON here")
-    pred.add_argument("--markdown", type=Path, help="write the table as Markdown here")
+    pred.add_argument("--json", type=output_file, help="write the report as JSON here")
+    pred.add_argument("--markdown", type=output_file, help="write the table as Markdown here")
     pred.add_argument("--no-progress", action="store_true")
     pred.set_defaults(run=_prediction)
 
@@ -80,7 +81,7 @@ def register(groups: Subparsers) -> None:
     tip.add_argument("--pushes", type=int, default=10, help="pushes per configuration")
     tip.add_argument("--seed", type=int, default=7, help="for the sample")
     tip.add_argument("--workers", type=int, default=1)
-    tip.add_argument("--json", type=Path, dest="json_out", help="write the report here")
+    tip.add_argument("--json", type=output_file, dest="json_out", help="write the report here")
     tip.set_defaults(run=_tipping)
 
     plan = cmds.add_parser(
@@ -114,9 +115,11 @@ def register(groups: Subparsers) -> None:
                       "priors, no checkpoint), or the model the checkpoint must hold")  # fmt: skip
     plan.add_argument("--workers", type=int, default=1)
     plan.add_argument("--seed", type=int, default=0)
-    plan.add_argument("--json", type=Path, dest="json_out", help="write the report here")
-    plan.add_argument("--markdown", type=Path, help="write Table 7 here")
-    plan.add_argument("--plot", type=Path, help="write the accumulated-movement box plots here")
+    plan.add_argument("--json", type=output_file, dest="json_out", help="write the report here")
+    plan.add_argument("--markdown", type=output_file, help="write Table 7 here")
+    plan.add_argument(
+        "--plot", type=output_file, help="write the accumulated-movement box plots here"
+    )
     plan.set_defaults(run=_planning)
 
 
@@ -182,8 +185,16 @@ def _planning(args: argparse.Namespace) -> int:
     if args.update_priors and "proposed_update" not in planners:
         planners += ("proposed_update",)
     protocol = with_config(
-        Protocol(tuple(shapes), planners, args.configs, args.targets, args.distance, args.seed,
-                 args.checkpoint, model=args.model),  # fmt: skip
+        Protocol(
+            tuple(shapes),
+            planners,
+            args.configs,
+            args.targets,
+            args.distance,
+            args.seed,
+            args.checkpoint,
+            model=args.model,
+        ),  # fmt: skip
         max_steps=args.max_steps,
         threshold_m=args.threshold,
     )
@@ -216,6 +227,8 @@ def _tipping(args: argparse.Namespace) -> int:
               f"{v['max_tilt_deg']:.1f}°, median {v['median_tilt_deg']:.2f}°")  # fmt: skip
     for part, c in report["change_of_untipped_outcomes"].items():
         if c["pushes"]:
-            print(f"stops' change ({part}, {c['pushes']} pushes): median {c['median_mm']:.2f} mm "
-                  f"{c['median_deg']:.2f}°, mean {c['mean_mm']:.2f} mm {c['mean_deg']:.2f}°")
+            print(
+                f"stops' change ({part}, {c['pushes']} pushes): median {c['median_mm']:.2f} mm "
+                f"{c['median_deg']:.2f}°, mean {c['mean_mm']:.2f} mm {c['mean_deg']:.2f}°"
+            )
     return 0

@@ -5,7 +5,17 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pushbot.cli.common import Formatter, Subparsers, check_pushes, check_seed
+from pushbot.cli.common import (
+    Formatter,
+    Subparsers,
+    check_pushes,
+    check_seed,
+    output_dir,
+    output_file,
+)
+
+HOST_HELP = "address to serve the UI on (127.0.0.1: this machine only)"
+PORT_HELP = "TCP port; one in use is refused"
 
 
 def register(groups: Subparsers) -> None:
@@ -23,10 +33,10 @@ def register(groups: Subparsers) -> None:
         "  pushbot serve --config configs/lab.yaml --host 0.0.0.0 --port 8080 --token s3cret",
     )
     serve.add_argument("--config", type=Path, required=True, help="rig YAML (configs/*.yaml)")
-    serve.add_argument("--host", default="127.0.0.1")
-    serve.add_argument("--port", type=int, default=8080)
+    serve.add_argument("--host", default="127.0.0.1", help=HOST_HELP)
+    serve.add_argument("--port", type=int, default=8080, help=PORT_HELP)
     serve.add_argument("--token", help="operator token (required off 127.0.0.1)")
-    serve.add_argument("--out", type=Path, help="session directory (default runs/serve-TIME)")
+    serve.add_argument("--out", type=output_dir, help="session directory (default runs/serve-TIME)")
     serve.add_argument(
         "--checkpoint",
         type=Path,
@@ -50,20 +60,29 @@ def register(groups: Subparsers) -> None:
         "\n  pushbot demo --object cross_12 --target 0.45,0.12 --record runs/cross.rrd",
     )
     demo.add_argument("--headless", action="store_true", help="no web UI; a summary table")
-    demo.add_argument("--seed", type=int, default=0, help="object, properties, start, pushes")
+    demo.add_argument("--seed", type=int,
+                      help="object, properties, start and pushes (default: drawn at random and "
+                      "printed, so that a run can be repeated)")  # fmt: skip
     which = demo.add_mutually_exclusive_group()
     which.add_argument("--object", help="a shape of the library (default: a random test shape)")
     which.add_argument("--polygon", type=Path,
                        help="a polygon file's object instead, e.g. the object.json of pushbot "
                        "perceive: a real object's twin")  # fmt: skip
     demo.add_argument("--target", help="X,Y in the table frame, m (default: 30 cm away)")
-    demo.add_argument("--record", type=Path, help="the .rrd to write (default OUT/demo.rrd)")
-    demo.add_argument("--out", type=Path, help="the run directory (default runs/demo-SEED)")
+    demo.add_argument("--record", type=output_file, help="the .rrd to write (default OUT/demo.rrd)")
     demo.add_argument(
-        "--json", type=Path, dest="json_out", help="write success, pushes, final_error_m, recording"
+        "--out",
+        type=output_dir,
+        help="the run directory (default: a new runs/demo-SEED[-N] for each run)",
     )
-    demo.add_argument("--host", default="127.0.0.1")
-    demo.add_argument("--port", type=int, default=8080)
+    demo.add_argument(
+        "--json",
+        type=output_file,
+        dest="json_out",
+        help="write success, pushes, final_error_m, recording",
+    )
+    demo.add_argument("--host", default="127.0.0.1", help=HOST_HELP)
+    demo.add_argument("--port", type=int, default=8080, help=PORT_HELP + " (the UI's)")
     demo.add_argument("--token", help="operator token (required off 127.0.0.1)")
     demo.add_argument(
         "--exit", action="store_true", help="with the UI: stop serving when the demo is done"
@@ -85,12 +104,12 @@ def _serve(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     from pushbot.demo import DemoRequest, check_demo, run_demo
 
-    check_seed(args.seed)
+    if args.seed is not None:
+        check_seed(args.seed)
     request = DemoRequest(headless=args.headless, seed=args.seed, object=args.object,
                           polygon=args.polygon,
                           target=args.target, record=args.record, out=args.out, host=args.host,
                           port=args.port, token=args.token, exit_when_done=args.exit,
                           json_out=args.json_out)  # fmt: skip
-    check_demo(request)
-    run_demo(request)
+    run_demo(check_demo(request))
     return 0

@@ -7,7 +7,15 @@ from pathlib import Path
 
 from hardware.errors import InvalidInputError
 from hardware.files import strict_json
-from pushbot.cli.common import Formatter, Subparsers, check_pushes, check_seed, write_json
+from pushbot.cli.common import (
+    Formatter,
+    Subparsers,
+    check_pushes,
+    check_seed,
+    output_dir,
+    output_file,
+    write_json,
+)
 
 
 def register(groups: Subparsers) -> None:
@@ -24,7 +32,7 @@ def register(groups: Subparsers) -> None:
         "  pushbot collect-priors --config configs/sim.yaml --out runs/session1 --resume",
     )
     collect.add_argument("--config", type=Path, required=True, help="rig YAML (configs/*.yaml)")
-    collect.add_argument("--out", type=Path, required=True, help="the session directory")
+    collect.add_argument("--out", type=output_dir, required=True, help="the session directory")
     collect.add_argument("--pushes", type=int, default=12)
     collect.add_argument("--resume", action="store_true", help="continue the session in --out")
     collect.add_argument("--seed", type=int, default=0, help="for the pushes' points and angles")
@@ -43,7 +51,7 @@ def register(groups: Subparsers) -> None:
     )
     trial.add_argument("--config", type=Path, required=True, help="rig YAML (configs/*.yaml)")
     trial.add_argument("--priors", type=Path, required=True, help="a collect-priors directory")
-    trial.add_argument("--out", type=Path, help="the trial directory (default PRIORS/trial)")
+    trial.add_argument("--out", type=output_dir, help="the trial directory (default PRIORS/trial)")
     trial.add_argument("--target", help="X,Y in the table frame, m (default: --distance away)")
     trial.add_argument(
         "--distance",
@@ -59,7 +67,7 @@ def register(groups: Subparsers) -> None:
                        "or the model the checkpoint must hold")  # fmt: skip
     trial.add_argument("--resume", action="store_true")
     trial.add_argument("--seed", type=int, default=0)
-    trial.add_argument("--json", type=Path, dest="json_out", help="write the result here")
+    trial.add_argument("--json", type=output_file, dest="json_out", help="write the result here")
     trial.set_defaults(run=_trial)
 
     review = groups.add_parser(
@@ -135,6 +143,8 @@ def _review(args: argparse.Namespace) -> int:
     from pushbot.sessions.recording import read_summary, summary_table
     from pushbot.sessions.viewer import open_viewer
 
+    if args.json and not args.summary:
+        raise InvalidInputError("--json prints the summary's rows: give it with --summary")
     rows = read_summary(args.recording)  # also refuses a missing or broken file
     if args.summary:
         if args.json:

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from hardware.errors import InvalidInputError
-from pushbot.cli.common import Formatter, Subparsers, check_positive
+from pushbot.cli.common import Formatter, Subparsers, check_positive, output_file
 
 
 def register(groups: Subparsers) -> None:
@@ -28,7 +28,7 @@ def register(groups: Subparsers) -> None:
     train.add_argument("--data", type=Path, nargs="+", required=True,
                        help="dataset directory (several: their shards are pooled)")  # fmt: skip
     train.add_argument("--model", required=True, choices=sorted(TRAINABLE_SUMMARIES))
-    train.add_argument("--out", type=Path, required=True, help="checkpoint file to write")
+    train.add_argument("--out", type=output_file, required=True, help="checkpoint file to write")
     train.add_argument("--epochs", type=int, default=20)
     train.add_argument("--batch-size", type=int, help="tuples per step (default: paper's)")
     train.add_argument("--lr", type=float, default=1e-3)
@@ -43,9 +43,12 @@ def register(groups: Subparsers) -> None:
     train.add_argument("--max-steps", type=int, help="at most this many steps per epoch")
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--resume", action="store_true", help="continue from --out")
-    train.add_argument("--init-from", type=Path,
-                       help="start from the weights of this checkpoint that fit the model (e.g. "
-                       "an anp's into a hybrid; its representation and normalisation are kept)")
+    train.add_argument(
+        "--init-from",
+        type=Path,
+        help="start from the weights of this checkpoint that fit the model (e.g. "
+        "an anp's into a hybrid; its representation and normalisation are kept)",
+    )
     train.add_argument("--device", help="cpu, cuda, cuda:1 (default: cuda when present)")
     train.add_argument("--no-progress", action="store_true")
     train.set_defaults(run=_train)
