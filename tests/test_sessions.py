@@ -165,7 +165,7 @@ def test_a_recording_reads_back_with_reruns_reader(tmp_path):
      "no session to resume"),
     (["collect-priors", "--config", str(SIM), "--out", "{tmp}/s", "--pushes", "0"],
      "--pushes must be within"),
-    (["trial", "--config", str(SIM), "--priors", "{tmp}/none"], "no session to resume"),
+    (["trial", "--config", str(SIM), "--priors", "{tmp}/none"], "not a prior-push session"),
     (["review", "{tmp}/missing.rrd", "--summary"], "no such recording"),
     (["review", "{tmp}/bad.rrd", "--summary"], "not a readable rerun recording"),
 ])  # fmt: skip
