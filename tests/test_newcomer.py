@@ -62,13 +62,13 @@ def test_output_paths_are_checked_before_the_work_starts(tmp_path):
         ["demo", "--headless", "--json", str(tmp_path / "missing" / "x.json")],
         ["evaluate", "planning", "--json", str(tmp_path / "missing" / "p.json")],
         ["evaluate", "planning", "--plot", str(tmp_path)],
-        ["train", "--data", str(tmp_path), "--model", "anp", "--out", str(tmp_path / "m" / "c.pt")],
+        ["train", "--data", str(tmp_path), "--model", "anp", "--out", str(tmp_path)],
     ):
         r = cli(*args, cwd=started.parent)
         assert r.returncode == 2, (args, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
         assert "is a directory" in r.stderr or "does not exist" in r.stderr, r.stderr
-    assert not (tmp_path / "missing").exists() and not (tmp_path / "m").exists()
+    assert not (tmp_path / "missing").exists()
     assert not (tmp_path / "runs").exists()
     a_file = tmp_path / "a_file"
     a_file.write_text("x")

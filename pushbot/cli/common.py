@@ -53,6 +53,16 @@ def output_file(text: str) -> Path:
     return path
 
 
+def output_file_in_run(text: str) -> Path:
+    """`output_file` for a run's main file (a checkpoint beside its curves): its missing
+    folders are made, as a run directory's are."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path} is a directory, not a file")
+    _writable_folder(path.parent, must_exist=False)
+    return path
+
+
 def output_dir(text: str) -> Path:
     """An argparse type for a directory the command writes into (made if missing)."""
     path = Path(text)

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from hardware.errors import InvalidInputError
-from pushbot.cli.common import Formatter, Subparsers, check_positive, output_file
+from pushbot.cli.common import Formatter, Subparsers, check_positive, output_file_in_run
 
 
 def register(groups: Subparsers) -> None:
@@ -28,7 +28,8 @@ def register(groups: Subparsers) -> None:
     train.add_argument("--data", type=Path, nargs="+", required=True,
                        help="dataset directory (several: their shards are pooled)")  # fmt: skip
     train.add_argument("--model", required=True, choices=sorted(TRAINABLE_SUMMARIES))
-    train.add_argument("--out", type=output_file, required=True, help="checkpoint file to write")
+    train.add_argument("--out", type=output_file_in_run, required=True,
+                       help="checkpoint file to write")
     train.add_argument("--epochs", type=int, default=20)
     train.add_argument("--batch-size", type=int, help="tuples per step (default: paper's)")
     train.add_argument("--lr", type=float, default=1e-3)
