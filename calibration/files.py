@@ -114,7 +114,7 @@ def save_handeye(path: Path, calibration: HandEyeCalibration) -> None:
 def load_intrinsics(path: Path, image_size: tuple[int, int] | None = None) -> IntrinsicsCalibration:
     """Read an intrinsics file (pushbot's YAML, or an autolab `.intr` JSON as the real
     recordings carry); refuse one made for another `image_size` (width, height)."""
-    doc = _read(path, "intrinsics", _from_autolab_intr)
+    doc = _read(path, "intrinsics", (_from_autolab_intr, AUTOLAB_INTR))
     size = _size(doc, path, image_size)
     K = _matrix(doc, "camera_matrix", (3, 3), path)
     pinhole = abs(K[0, 1]) < 1e-9 and abs(K[1, 0]) < 1e-9 and list(K[2]) == [0.0, 0.0, 1.0]
@@ -178,8 +178,7 @@ def rigid_problem(T: np.ndarray, tolerance: float = 1e-6) -> str | None:
     return None
 
 
-#: What each kind of file may also be, besides pushbot's own YAML.
-OTHER_FORMATS = {"intrinsics": "an autolab .intr JSON (_fx, _fy, _cx, _cy, _width, _height)"}
+AUTOLAB_INTR = "an autolab .intr JSON (_fx, _fy, _cx, _cy, _width, _height)"
 
 
 def _from_autolab_intr(doc: Any, path: Path) -> dict[str, Any] | None:
@@ -203,7 +202,9 @@ def _from_autolab_intr(doc: Any, path: Path) -> dict[str, Any] | None:
     }
 
 
-def _read(path: Path, kind: str, convert: Any = None) -> dict[str, Any]:
+def _read(path: Path, kind: str, other: tuple[Any, str] | None = None) -> dict[str, Any]:
+    """Read pushbot's YAML of `kind`; `other`: (a converter that returns its document or None,
+    the format's name) for a second format it may be in."""
     try:
         doc = yaml.safe_load(Path(path).read_text())
     except FileNotFoundError:
@@ -212,17 +213,15 @@ def _read(path: Path, kind: str, convert: Any = None) -> dict[str, Any]:
         raise ConfigError(
             f"{path}: not a readable YAML calibration file ({type(exc).__name__})"
         ) from None
-    converted = convert(doc, path) if convert else None
+    converted = other[0](doc, path) if other else None
     if converted is not None:
         return converted
     if not isinstance(doc, dict) or doc.get("kind") != kind:
         found = doc.get("kind") if isinstance(doc, dict) else type(doc).__name__
-        also = f", or {OTHER_FORMATS[kind]}" if kind in OTHER_FORMATS else ""
-        raise ConfigError(
-            f"{path}: not {'an' if kind[0] in 'aeiou' else 'a'} {kind} calibration file (kind: "
-            f"{found!r}); pushbot reads its own "
-            f"YAML (kind: {kind}){also}"
-        )
+        also = f", or {other[1]}" if other else ""
+        article = "an" if kind[0] in "aeiou" else "a"
+        raise ConfigError(f"{path}: not {article} {kind} calibration file (kind: {found!r}); "
+                          f"pushbot reads its own YAML (kind: {kind}){also}")  # fmt: skip
     version = doc.get("format_version")
     if version != FORMAT_VERSION:
         raise ConfigError(f"{path}: format_version {version!r}; pushbot reads {FORMAT_VERSION}")

@@ -13,6 +13,7 @@ import numpy as np
 from calibration.board import Board
 from calibration.files import IntrinsicsCalibration, now
 from hardware.errors import InvalidInputError
+from hardware.progress import progress_bar
 from hardware.types import Intrinsics
 
 MIN_IMAGES = 3
@@ -70,7 +71,8 @@ def calibrate_intrinsics(
         raise InvalidInputError(f"none of the {len(paths)} files is a readable image")
     sizes = Counter((g.shape[1], g.shape[0]) for g in images.values())
     size = sizes.most_common(1)[0][0]  # the camera's: the most common size
-    for name, gray in _progress(images.items(), progress):
+    for name, gray in progress_bar(list(images.items()), progress, desc="detecting the board",
+                                   unit="image"):  # fmt: skip
         shape = (gray.shape[1], gray.shape[0])
         if shape != size:
             rejected[name] = f"size {shape[0]}x{shape[1]} differs from {size[0]}x{size[1]}"
@@ -109,9 +111,3 @@ def _same_view(a: np.ndarray, b: np.ndarray) -> bool:
     return a.shape == b.shape and float(np.linalg.norm(a - b, axis=1).mean()) < 1.0
 
 
-def _progress(items, enabled: bool):  # noqa: ANN001, ANN202
-    if not enabled:
-        return items
-    from hardware.progress import progress_bar
-
-    return progress_bar(list(items), desc="detecting the board", unit="image")

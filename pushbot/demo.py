@@ -144,7 +144,10 @@ class DemoRequest:
 
     @property
     def directory(self) -> Path:
-        return self.out or fresh_directory(Path("runs"), f"demo-{self.seed}")
+        """The run directory: `out`, which `check_demo` fixes when none was given."""
+        if self.out is None:
+            raise InvalidInputError("the demo request is not checked yet (check_demo)")
+        return self.out
 
     @property
     def recording(self) -> Path:
@@ -169,7 +172,7 @@ def check_demo(request: DemoRequest) -> DemoRequest:
     if request.seed is None:
         request = replace(request, seed=secrets.randbelow(100_000))
     if request.out is None:
-        request = replace(request, out=request.directory)
+        request = replace(request, out=fresh_directory(Path("runs"), f"demo-{request.seed}"))
     check_port(request.port)
     if request.target:  # the demo's table is known: an unreachable target is refused now
         parse_target(request.target, *WORKSPACE)
@@ -190,18 +193,17 @@ def check_demo(request: DemoRequest) -> DemoRequest:
 
 
 def run_demo(request: DemoRequest) -> dict[str, Any]:
-    """The demo, printing as it goes (the UI's address first, the recording's path last); its
-    result (also written to `json_out`). With the UI it stays up until Ctrl-C unless
-    `exit_when_done`."""
+    """The demo, checked first (`check_demo`), printing as it goes (the UI's address first,
+    the recording's path last); its result (also written to `json_out`). With the UI it stays
+    up until Ctrl-C unless `exit_when_done`."""
     from pushbot.sessions.observers import MessagePrinter, Observer, ProgressObserver
     from pushbot.sessions.operator import Operator, OperatorState
     from pushbot.sessions.recording import read_summary, summary_table
     from pushbot.ui.serve import wait_for_interrupt
     from pushbot.ui.server import check_host, open_server, operator_url, stop_server
 
-    if request.seed is None or request.out is None:
-        request = check_demo(request)
-    assert request.seed is not None
+    request = check_demo(request)
+    assert request.seed is not None  # drawn by the check
     out, recording = request.directory, request.recording
     obj = pick_object(request.seed, request.object, request.polygon)
     server = ui = token = None
@@ -295,9 +297,5 @@ def _raise_fault(operator: Any) -> None:
     """A device fault that ended the operator's job ends the demo too (exit code 3)."""
     from pushbot.errors import SessionFault
 
-    if isinstance(operator.error, SessionFault):
-        # the sessions' advice (re-run with --resume) is not the demo's: it has no --resume
-        text = str(operator.error).replace(
-            "fix the cause and re-run with --resume", "run the demo again (another --seed)"
-        )
-        raise SessionFault(text) from None
+    if isinstance(operator.error, SessionFault):  # the demo has no --resume: its own advice
+        raise SessionFault(operator.error.what, "run the demo again (another --seed)") from None

@@ -11,4 +11,16 @@ class CheckpointError(PushbotError):
 
 
 class SessionFault(PushbotError):
-    """A device failed mid-session: motion stopped, everything recorded kept (exit code 3)."""
+    """A device failed mid-session: motion stopped, everything recorded kept (exit code 3).
+
+    `what` says what happened; `advice` what the operator does next (a session's: re-run it
+    with --resume), so that a caller with another next step can give its own."""
+
+    RESUME = "fix the cause and re-run with --resume"
+
+    def __init__(self, what: str, advice: str = RESUME) -> None:
+        super().__init__(what, advice)
+        self.what, self.advice = what, advice
+
+    def __str__(self) -> str:
+        return f"{self.what}: {self.advice}"

@@ -25,6 +25,7 @@ import pyarrow.parquet as pq
 
 from hardware.errors import InvalidInputError
 from hardware.files import atomic_write, strict_json
+from hardware.progress import progress_bar
 from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
 from sim_backend.errors import DatasetError
 from sim_backend.geometry import (
@@ -285,19 +286,14 @@ def generate(
     write_manifest(plan, previous)  # records the run's header before any shard exists
     todo = [t for t in plan.tasks() if not Path(t.path).exists()]
     pushes_per_shard = CONTACT_POINTS * len(DIRECTIONS_DEG)
-    bar = _progress(len(todo) * pushes_per_shard, progress)
+    bar = progress_bar(None, progress, total=len(todo) * pushes_per_shard, unit="push",
+                       smoothing=0.05, dynamic_ncols=True)  # fmt: skip
     try:
         for _path, rows in _run(todo, workers, backend):
             bar.update(rows)
     finally:
         bar.close()
     return write_manifest(plan, read_manifest(plan.out))
-
-
-def _progress(total: int, enabled: bool) -> Any:
-    from hardware.progress import progress_bar
-
-    return progress_bar(None, enabled, total=total, unit="push", smoothing=0.05, dynamic_ncols=True)
 
 
 def _run(tasks: Sequence[ShardTask], workers: int, backend: str) -> Iterable[tuple[str, int]]:

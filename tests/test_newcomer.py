@@ -151,7 +151,7 @@ def test_json_reports_are_strict_even_when_every_trial_tipped(tmp_path):
     assert "cross_12" in markdown_table(report)
     with pytest.raises(ValueError):
         json.dumps(float("nan"), allow_nan=False)
-    assert strict_json({"x": float("nan")}) .replace(" ", "").replace("\n", "") == '{"x":null}'
+    assert strict_json({"x": float("nan")}).replace(" ", "").replace("\n", "") == '{"x":null}'
 
 
 def test_progress_bars_stay_off_a_log_file_and_tables_line_up(tmp_path):

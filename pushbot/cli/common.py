@@ -44,23 +44,20 @@ def add_group(groups: Subparsers, name: str, help: str, **kwargs: Any) -> Subpar
     return group.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
 
-def output_file(text: str) -> Path:
-    """An argparse type for a file the command writes: checked before any work starts."""
+def output_file(text: str, folder_made: bool = False) -> Path:
+    """An argparse type for a file the command writes: checked before any work starts. Its
+    folder must exist unless `folder_made` (see `output_file_in_run`)."""
     path = Path(text)
     if path.is_dir():
         raise argparse.ArgumentTypeError(f"{path} is a directory, not a file")
-    _writable_folder(path.parent, must_exist=True)
+    _writable_folder(path.parent, must_exist=not folder_made)
     return path
 
 
 def output_file_in_run(text: str) -> Path:
     """`output_file` for a run's main file (a checkpoint beside its curves): its missing
     folders are made, as a run directory's are."""
-    path = Path(text)
-    if path.is_dir():
-        raise argparse.ArgumentTypeError(f"{path} is a directory, not a file")
-    _writable_folder(path.parent, must_exist=False)
-    return path
+    return output_file(text, folder_made=True)
 
 
 def output_dir(text: str) -> Path:

@@ -102,7 +102,7 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from pushbot.demo import DemoRequest, check_demo, run_demo
+    from pushbot.demo import DemoRequest, run_demo
 
     if args.seed is not None:
         check_seed(args.seed)
@@ -111,5 +111,5 @@ def _demo(args: argparse.Namespace) -> int:
                           target=args.target, record=args.record, out=args.out, host=args.host,
                           port=args.port, token=args.token, exit_when_done=args.exit,
                           json_out=args.json_out)  # fmt: skip
-    run_demo(check_demo(request))
+    run_demo(request)
     return 0

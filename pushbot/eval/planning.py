@@ -20,6 +20,7 @@ import numpy as np
 
 from hardware.errors import InvalidInputError
 from hardware.files import atomic_write
+from hardware.progress import progress_bar
 from pushbot.model.catalogue import PLANNER_NAMES
 from pushbot.planning.planner import DEFAULT_CONFIG, PlannerConfig
 from sim_backend.errors import SimulationError
@@ -106,22 +107,15 @@ def evaluate_planning(
         if name not in PLANNER_NAMES:
             raise InvalidInputError(f"unknown planner {name!r}; one of {', '.join(PLANNER_NAMES)}")
     tasks = [(protocol, trial) for trial in protocol.trials()]
+    bar = {"total": len(tasks), "desc": "planning trials", "unit": "trial"}
     if workers > 1:
         context = mp.get_context("fork")
         with context.Pool(workers, _init_worker, (protocol.model, protocol.checkpoint)) as pool:
-            rows = list(_bar(pool.imap(_run, tasks), len(tasks), progress))
+            rows = list(progress_bar(pool.imap(_run, tasks), progress, **bar))
     else:
         _init_worker(protocol.model, protocol.checkpoint)
-        rows = list(_bar(map(_run, tasks), len(tasks), progress))
+        rows = list(progress_bar(map(_run, tasks), progress, **bar))
     return aggregate(rows, protocol)
-
-
-def _bar(iterable: Any, total: int, enabled: bool) -> Any:
-    if not enabled:
-        return iterable
-    from hardware.progress import progress_bar
-
-    return progress_bar(iterable, total=total, desc="planning trials", unit="trial")
 
 
 def _stats(entries: Sequence[dict[str, Any]], max_steps: int) -> dict[str, Any]:

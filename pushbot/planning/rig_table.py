@@ -13,6 +13,8 @@ from pushbot.planning.trial import View
 
 #: The first look's search grid over the workspace (m).
 SEARCH_STEP_M = 0.06
+#: How far inside the workspace's x, y limits prior pushes keep the whole object (m).
+REACH_MARGIN_M = 0.03
 #: How far from its last position a tracked object is looked for before it counts as lost.
 SEARCH_RADIUS_M = 0.15
 
@@ -52,6 +54,13 @@ class RigTable:
         self.last_frame: Any = None  # the Frame and Perception of the latest look
         self.last_perception: Any = None
         self.last_xy = np.array(rig.pusher.home_pose.position[:2]) + self.mount[:2, 3]
+
+    def reach_box(self, margin: float = REACH_MARGIN_M) -> tuple[Any, Any]:
+        """((x0, y0), (x1, y1)): where the whole object stays in the camera's view from a look
+        pose, which is clamped to the workspace: its x, y less `margin` (prior pushes keep the
+        object in it)."""
+        x0, x1, y0, y1 = self.perception.workspace
+        return (x0 + margin, y0 + margin), (x1 - margin, y1 - margin)
 
     def _look_pose(self) -> ToolPose:
         """A tool pose whose camera looks straight down at the last known object position."""

@@ -96,7 +96,7 @@ def plan_prior(
     times): inside the box the draw is the paper's, near its edge the pushes turn inward, so a
     session does not push the object out of the camera's and the arm's reach."""
     polygon = mask_contour(view.mask, METRES_PER_PIXEL, view.centre)
-    radius = float(np.linalg.norm(polygon - view.pose[:2], axis=1).max())
+    radius = float(np.linalg.norm(polygon - view.pose[:2], axis=1).max()) if keep_within else 0.0
     for _ in range(50):
         contact, normal = perimeter_points(polygon, rng.uniform(0, 1, 1))
         angle = math.radians(rng.uniform(-60.0, 60.0))
@@ -137,14 +137,14 @@ def express_priors(
 
 
 def collect_priors(
-    table: Table, rng: np.random.Generator, count: int = 12, keep_within: Any = None
+    table: Table, rng: np.random.Generator, count: int = 12
 ) -> dict[str, np.ndarray]:
     """`count` prior pushes, expressed in the frame of the object as it is after the last one
     (the map's pose); "view" is that last view."""
     records = []
     for _ in range(count):
         before = table.observe()
-        prior = plan_prior(before, rng, keep_within)
+        prior = plan_prior(before, rng)
         table.push(prior.contact, prior.normal, prior.angle, PUSH_LENGTH_M)
         after = table.observe()
         records.append((before.pose, prior.start, prior.end, after.pose))

@@ -59,20 +59,6 @@ def prepare_session(directory: Path, kind: str, resume: bool) -> None:
                                 "--resume or choose another directory")  # fmt: skip
 
 
-#: How far inside the workspace's x, y limits a prior push keeps the whole object (m): the
-#: camera, clamped to the workspace, must still see all of it.
-REACH_MARGIN_M = 0.03
-
-
-def reach_box(table: RigTable) -> tuple[tuple[float, float], tuple[float, float]]:
-    """The table-frame box prior pushes keep the object in: the safety workspace's x, y, less
-    a margin."""
-    limits = table.rig.config.safety
-    lo = (limits.workspace_min[0] + REACH_MARGIN_M, limits.workspace_min[1] + REACH_MARGIN_M)
-    hi = (limits.workspace_max[0] - REACH_MARGIN_M, limits.workspace_max[1] - REACH_MARGIN_M)
-    return lo, hi
-
-
 def look(table: RigTable) -> Look:
     """Observe, and keep the frame's arrays (colour, depth, masks, points) for the record."""
     return look_from_last(table, table.observe())
@@ -132,8 +118,7 @@ def _first_look(
         except PushbotError:
             pass
         raise SessionFault(f"{exc} at the session's first look; nothing was pushed, the records "
-                           f"in {log.directory} are intact: fix the cause and re-run with "
-                           "--resume") from None  # fmt: skip
+                           f"in {log.directory} are intact") from None  # fmt: skip
     if not (log.directory / "views" / "reference.npz").exists():  # a new session's own frame
         log.save_view("reference", {"mask_topdown": first.arrays["mask_topdown"],
                                     "theta": np.array([first.view.pose[2]])})  # fmt: skip
@@ -150,7 +135,7 @@ def _fault(log: SessionLog, table: RigTable, kind: str, index: int, exc: Excepti
     log.append({"kind": kind, "status": "fault", "index": index, "error": str(exc)})
     done = len(log.pushes(kind)[0])
     return SessionFault(f"{exc} during {kind} push {index}; motion stopped, {done} pushes saved in "
-                        f"{log.directory}: fix the cause and re-run with --resume")  # fmt: skip
+                        f"{log.directory}")  # fmt: skip
 
 
 def _start(log: SessionLog, table: RigTable, kind: str, index: int, current: Look,
@@ -225,7 +210,7 @@ def collect_priors_session(
     current_path = None  # the latest look's file: the next push's before view
     while valid < pushes and should_continue():
         prior = plan_prior(current.view, np.random.default_rng([seed, index]),
-                           reach_box(table))  # fmt: skip
+                           table.reach_box())  # fmt: skip
         started = _start(log, table, PRIOR, index, current, current_path, prior)
         try:
             table.push(prior.contact, prior.normal, prior.angle, PUSH_LENGTH_M)
