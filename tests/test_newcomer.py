@@ -191,3 +191,29 @@ def test_readme_names_every_demo_option_and_pyproject_an_spdx_licence():
                 assert f"`{flag}" in readme, f"README does not explain demo {flag}"
     project = tomllib.loads((root / "pyproject.toml").read_text())["project"]
     assert isinstance(project["license"], str)  # SPDX, not the deprecated {text = ...}
+
+
+def test_every_help_example_parses_on_a_fresh_clone(tmp_path, monkeypatch):
+    import shlex
+    from pathlib import Path
+
+    # the clone's folders, but no runs/ or data/ yet, as after a fresh clone
+    tracked = subprocess.run(["git", "ls-files"], cwd=Path(__file__).parents[1],
+                             capture_output=True, text=True, check=True).stdout.split()  # fmt: skip
+    for folder in {Path(f).parent for f in tracked}:
+        (tmp_path / folder).mkdir(parents=True, exist_ok=True)
+    monkeypatch.chdir(tmp_path)
+    examples = []
+    for _, parser in all_parsers(build_parser()):
+        for line in (parser.epilog or "").splitlines():
+            line = line.strip()
+            if line.startswith("pushbot "):
+                examples.append(shlex.split(line.split("  ")[0])[1:])
+    assert len(examples) > 20
+    for args in examples:
+        try:
+            build_parser().parse_args(args)
+        except SystemExit:
+            raise AssertionError(
+                f"the help example `pushbot {shlex.join(args)}` is refused"
+            ) from None

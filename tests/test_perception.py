@@ -160,7 +160,7 @@ def test_a_write_failure_leaves_the_old_outputs_and_no_new_ones(tmp_path, capsys
     assert "mask_image.png: is a directory" in capsys.readouterr().err
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before  # nothing replaced
     assert main([*args[:-1], str(out / "object.json")]) == 2  # --out is a file
-    assert "is a file, not a directory" in capsys.readouterr().err
+    assert "exists and is not a directory" in capsys.readouterr().err
 
 
 def test_bad_frames_via_the_cli_leave_nothing_behind(tmp_path, capsys):

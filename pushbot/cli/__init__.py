@@ -35,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="pushbot",
         description="Few-shot planar pushing of unknown objects: simulator, dataset, tools.",
         epilog="examples:\n  pushbot demo                 the whole method, live in the browser\n"
-        "  pushbot demo --headless --json runs/demo.json\n"
+        "  pushbot demo --headless --json demo.json\n"
         "  pushbot sim push --shape rect_10x8 --contact 0.1 --direction 20 --json",
         formatter_class=Formatter,
     )

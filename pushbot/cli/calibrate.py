@@ -8,7 +8,7 @@ from pathlib import Path
 
 from hardware.errors import InvalidInputError
 from hardware.files import strict_json
-from pushbot.cli.common import Formatter, Subparsers, add_group, output_file
+from pushbot.cli.common import Formatter, Subparsers, add_group
 
 
 def register(groups: Subparsers) -> None:
@@ -35,7 +35,7 @@ def register(groups: Subparsers) -> None:
     )
     intr.add_argument("--images", required=True, help="glob of the board images (quote it)")
     intr.add_argument("--board", required=True, help="board spec")
-    intr.add_argument("--out", type=output_file, required=True, help="calibration YAML to write")
+    intr.add_argument("--out", type=Path, required=True, help="calibration YAML to write")
     intr.add_argument("--json", action="store_true", help="print the report as JSON")
     intr.set_defaults(run=_calibrate_intrinsics)
 
@@ -67,7 +67,7 @@ def register(groups: Subparsers) -> None:
     handeye.add_argument("--intrinsics", type=Path,
                          help="intrinsics calibration (default: the camera's own)")  # fmt: skip
     handeye.add_argument("--seed", type=int, default=0, help="for the poses")
-    handeye.add_argument("--out", type=output_file, required=True, help="calibration YAML to write")
+    handeye.add_argument("--out", type=Path, required=True, help="calibration YAML to write")
     handeye.add_argument("--json", action="store_true", help="print the report as JSON")
     handeye.set_defaults(run=_handeye)
 

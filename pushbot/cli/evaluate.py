@@ -94,8 +94,8 @@ def register(groups: Subparsers) -> None:
         "oracle (the proposed cost on the simulator's true outcomes), proposed_update (adds "
         f"each executed push to the priors). Known: {', '.join(PLANNER_NAMES)}.",
         epilog="example:\n  pushbot evaluate planning --objects test --configs 2 --targets 2 "
-        "--workers 2 --update-priors --json runs/planning.json --markdown runs/planning.md "
-        "--plot runs/fig15.png",
+        "--workers 2 --update-priors --json planning.json --markdown planning.md "
+        "--plot fig15.png",
     )
     plan.add_argument("--planners", default="proposed,baseline,oracle")
     plan.add_argument("--update-priors", action="store_true",

@@ -56,8 +56,8 @@ def register(groups: Subparsers) -> None:
         "the shipped checkpoint, 12 prior pushes, then planning to a target 30 cm away - live in "
         "the web UI (address printed first) and recorded to a .rrd (path printed last). "
         "--headless runs the same without the UI and prints a table of the pushes.",
-        epilog="examples:\n  pushbot demo\n  pushbot demo --headless --seed 3 --json runs/demo.json"
-        "\n  pushbot demo --object cross_12 --target 0.45,0.12 --record runs/cross.rrd",
+        epilog="examples:\n  pushbot demo\n  pushbot demo --headless --seed 3 --json demo.json"
+        "\n  pushbot demo --object cross_12 --target 0.45,0.12 --record cross.rrd",
     )
     demo.add_argument("--headless", action="store_true", help="no web UI; a summary table")
     demo.add_argument("--seed", type=int,
@@ -72,7 +72,7 @@ def register(groups: Subparsers) -> None:
     demo.add_argument("--record", type=output_file, help="the .rrd to write (default OUT/demo.rrd)")
     demo.add_argument(
         "--out",
-        type=output_dir,
+        type=Path,
         help="the run directory (default: a new runs/demo-SEED[-N] for each run)",
     )
     demo.add_argument(

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from hardware.files import strict_json
-from pushbot.cli.common import Formatter, Subparsers, output_dir
+from pushbot.cli.common import Formatter, Subparsers
 
 
 def register(groups: Subparsers) -> None:
@@ -37,7 +37,7 @@ def register(groups: Subparsers) -> None:
                           help="points this far above the table are the object's, m")  # fmt: skip
     perceive.add_argument("--previous", type=Path,
                           help="the previous frame's --out directory (continuous θ)")  # fmt: skip
-    perceive.add_argument("--out", type=output_dir, required=True, help="directory to write into")
+    perceive.add_argument("--out", type=Path, required=True, help="directory to write into")
     perceive.add_argument("--json", action="store_true", help="print object.json")
     perceive.set_defaults(run=_perceive)
 

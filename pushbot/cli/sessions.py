@@ -12,7 +12,6 @@ from pushbot.cli.common import (
     Subparsers,
     check_pushes,
     check_seed,
-    output_dir,
     output_file,
     write_json,
 )
@@ -32,7 +31,7 @@ def register(groups: Subparsers) -> None:
         "  pushbot collect-priors --config configs/sim.yaml --out runs/session1 --resume",
     )
     collect.add_argument("--config", type=Path, required=True, help="rig YAML (configs/*.yaml)")
-    collect.add_argument("--out", type=output_dir, required=True, help="the session directory")
+    collect.add_argument("--out", type=Path, required=True, help="the session directory")
     collect.add_argument("--pushes", type=int, default=12)
     collect.add_argument("--resume", action="store_true", help="continue the session in --out")
     collect.add_argument("--seed", type=int, default=0, help="for the pushes' points and angles")
@@ -51,7 +50,7 @@ def register(groups: Subparsers) -> None:
     )
     trial.add_argument("--config", type=Path, required=True, help="rig YAML (configs/*.yaml)")
     trial.add_argument("--priors", type=Path, required=True, help="a collect-priors directory")
-    trial.add_argument("--out", type=output_dir, help="the trial directory (default PRIORS/trial)")
+    trial.add_argument("--out", type=Path, help="the trial directory (default PRIORS/trial)")
     trial.add_argument("--target", help="X,Y in the table frame, m (default: --distance away)")
     trial.add_argument(
         "--distance",
