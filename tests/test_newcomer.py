@@ -157,8 +157,9 @@ def test_json_reports_are_strict_even_when_every_trial_tipped(tmp_path):
 def test_progress_bars_stay_off_a_log_file_and_tables_line_up(tmp_path):
     log = tmp_path / "log.txt"
     with log.open("w") as f:
-        r = subprocess.run([sys.executable, "-m", "pushbot.cli", "evaluate", "tipping",
-                            "--configs", "1", "--pushes", "1"], stdout=f, stderr=f)  # fmt: skip
+        r = subprocess.run([sys.executable, "-m", "pushbot.cli", "dataset", "generate",
+                            "--out", str(tmp_path / "d"), "--shapes", "rect_10x8", "--configs",
+                            "1"], stdout=f, stderr=f)  # fmt: skip
     assert r.returncode == 0, log.read_text()
     text = log.read_text()
     assert "\r" not in text and "%|" not in text, text[:500]
