@@ -58,8 +58,11 @@ def browser():
 
 def open_page(browser, url: str):
     page = browser.new_page(viewport={"width": 1400, "height": 900})
+    # software rendering on 2 busy cores: a click or a second tab's first frame has taken
+    # over 30-60 s (Playwright's defaults) on a slow day
+    page.set_default_timeout(120000)
     page.goto(url, wait_until="domcontentloaded")
-    page.get_by_role("button", name="EMERGENCY STOP").wait_for(state="visible", timeout=60000)
+    page.get_by_role("button", name="EMERGENCY STOP").wait_for(state="visible", timeout=120000)
     return page
 
 
