@@ -14,12 +14,24 @@ import cv2
 import numpy as np
 
 from calibration.pointcloud import check_depth, dense_points, fit_plane, table_frame
-from hardware.errors import InvalidInputError
+from calibration.segmentation import (
+    MIN_SEED_PX,
+    TableColour,
+    object_pixels,
+    object_region,
+    split_instances,
+)
+from hardware.errors import InvalidInputError, SeveralObjectsError
 from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL, pixel_to_world
 from hardware.types import Intrinsics
 
 #: The table plane is fitted on every 4th pixel in each direction.
 PLANE_STRIDE = 4
+#: The segmentation works in the image rectangle around what rises above the table, this
+#: much wider (px).
+REGION_MARGIN_PX = 12
+#: A pick must fall within this distance of an object's top-down mask (m).
+PICK_TOLERANCE_M = 0.03
 #: The object's height is this percentile of its points' heights (flying pixels above it).
 TOP_PERCENTILE = 99
 
@@ -39,8 +51,16 @@ class PerceptionConfig:
     wall_step: float = 0.004
     wall_fraction: float = 0.8
     plane_distance: float = 0.004
-    #: Parts of one object closer than this are joined (thin handles break up in depth).
+    #: Pieces smaller than `join_max_area` (m²) closer than this to a larger object are part of
+    #: it (thin handles break up in depth).
     join_gap: float = 0.025
+    join_max_area: float = 6e-4
+    #: Colour: a pixel whose chroma is this many sigma from the table's is not table; colour
+    #: adds such pixels up to `colour_grow_px` pixels from what depth found.
+    colour_sigma: float = 16.0
+    colour_grow_px: int = 2
+    #: Touching objects are split where depth steps by more than this between them.
+    split_step: float = 0.012
     #: Blobs smaller than this are noise (m^2): 1 cm^2.
     min_area: float = 1e-4
     metres_per_pixel: float = METRES_PER_PIXEL
@@ -69,7 +89,7 @@ class PerceptionConfig:
         return ((x0 + x1) / 2, (y0 + y1) / 2)
 
 
-@dataclass
+@dataclass(eq=False)
 class Perception:
     """What one frame shows: the object's masks and pose, and the table they are measured on."""
 
@@ -83,6 +103,47 @@ class Perception:
     centre: tuple[float, float]
     metres_per_pixel: float
     stats: dict[str, float] = field(default_factory=dict)
+    workspace: tuple[float, float, float, float] | None = None
+    #: Its place among the frame's objects (0 = the largest), and the others (once chosen).
+    index: int = 0
+    others: list[Perception] = field(default_factory=list, repr=False)
+    join_max_area: float = 0.0
+
+    @property
+    def joinable(self) -> bool:
+        """Small enough to be a piece of a larger object that depth broke off."""
+        return self.area_m2 < self.join_max_area
+
+    def distance_to(self, xy: tuple[float, float]) -> float:
+        """From the table point `xy` to the nearest cell of the top-down mask (0 inside; m)."""
+        rows, cols = np.nonzero(self.mask_topdown)
+        cells = pixel_to_world(np.stack([rows, cols], 1), self.metres_per_pixel,
+                               self.mask_topdown.shape[0], self.centre)  # fmt: skip
+        gaps = np.linalg.norm(cells - np.asarray(xy, dtype=float), axis=1)
+        return max(0.0, float(gaps.min()) - self.metres_per_pixel / 2)
+
+    def is_whole(self) -> bool:
+        """Wholly in the camera's view and the workspace."""
+        try:
+            self.check_whole()
+        except InvalidInputError:
+            return False
+        return True
+
+    def check_whole(self) -> None:
+        """Refuse an object cut off by the camera's view or the workspace (a wrong pose)."""
+        image = self.mask_image
+        border = np.concatenate([image[0], image[-1], image[:, 0], image[:, -1]])
+        if border.any():
+            raise InvalidInputError(
+                "the object is cut off by the edge of the camera's view: move the camera or the "
+                "object"
+            )
+        if self.workspace is not None and _touches_edge(self.mask_topdown, self.workspace,
+                                                        self.metres_per_pixel, self.centre):
+            raise InvalidInputError(
+                "the object touches the workspace edge: move it inward or widen the workspace"
+            )
 
     def summary(self) -> dict:
         x, y, th = (float(v) for v in self.pose)
@@ -104,71 +165,250 @@ class Perception:
         }
 
 
+def perceive_objects(
+    depth: np.ndarray,
+    intrinsics: Intrinsics,
+    T_world_camera: np.ndarray,
+    config: PerceptionConfig = PerceptionConfig(),
+    T_world_table: np.ndarray | None = None,
+    colour: np.ndarray | None = None,
+) -> TableObjects:
+    """Every object on the table in one RGB-D frame, largest first (pass `T_world_table` to
+    skip the plane fit; `colour`, the registered (H, W, 3) RGB image, is optional)."""
+    depth = check_depth(depth, intrinsics)
+    if not np.all(np.isfinite(T_world_camera)) or T_world_camera.shape != (4, 4):
+        raise InvalidInputError("the camera pose must be a finite 4x4 matrix")
+    if colour is not None and colour.shape[:2] != depth.shape:
+        raise InvalidInputError(
+            f"the colour image is {colour.shape[1]}x{colour.shape[0]}, the depth "
+            f"{depth.shape[1]}x{depth.shape[0]}: they must be registered to each other"
+        )
+    inlier_fraction = float("nan")
+    if T_world_table is None:
+        T_world_table, inlier_fraction = _fit_table(depth, intrinsics, T_world_camera, config)
+    points = dense_points(depth, intrinsics, np.linalg.inv(T_world_table) @ T_world_camera)
+    x, y, z = points[..., 0], points[..., 1], points[..., 2]
+    x0, x1, y0, y1 = config.workspace
+    params = config
+    with np.errstate(invalid="ignore"):
+        in_box = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z < config.max_height)
+        high = in_box & (z > config.min_height)
+        model = None
+        if colour is not None:
+            model = TableColour.fit(colour, in_box & (np.abs(z) < config.plane_distance / 2))
+    region = object_region(high, MIN_SEED_PX, REGION_MARGIN_PX)
+    if region is None:
+        raise _nothing_there(config)
+    # a pixel without depth is in the workspace when its neighbours are
+    box = in_box[region]
+    near_box = cv2.dilate(box.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    in_view = box | (near_box & ~np.isfinite(z[region]))
+    crop = colour[region] if colour is not None else None
+    pixels, _ = object_pixels(z[region], in_view, crop, model, params)
+    min_pixels = _image_min_pixels(depth[region], pixels, intrinsics, config.min_area)
+    crop_labels = split_instances(pixels, z[region], crop, params, min_pixels)
+    flat = points.reshape(-1, 3)
+    cells = np.full(len(flat), -1, np.int64)
+    inside = np.flatnonzero(in_box)
+    cells[inside] = _flat_cells(flat[inside, :2], config)
+    frame = _FramePoints(flat, cells, _counts(cells, config), region, depth.shape, config,
+                         T_world_table)  # fmt: skip
+    objects: list[Perception] = []
+    for label in range(1, int(crop_labels.max()) + 1):
+        found = _one_object(crop_labels == label, frame)
+        if found is not None:
+            found.stats["plane_inlier_fraction"] = inlier_fraction
+            objects.append(found)
+    if not objects:
+        raise _nothing_there(config)
+    objects = _join_parts(objects, frame)
+    objects.sort(key=lambda o: -o.area_m2)
+    for index, found in enumerate(objects):
+        found.index = index
+    return TableObjects(objects, T_world_table, model is not None)
+
+
 def perceive(
     depth: np.ndarray,
     intrinsics: Intrinsics,
     T_world_camera: np.ndarray,
     config: PerceptionConfig = PerceptionConfig(),
     T_world_table: np.ndarray | None = None,
+    colour: np.ndarray | None = None,
+    pick: tuple[float, float] | None = None,
+    largest: bool = False,
 ) -> Perception:
-    """The object on the table in one depth frame (pass `T_world_table` to skip the plane fit)."""
-    depth = check_depth(depth, intrinsics)
-    if not np.all(np.isfinite(T_world_camera)) or T_world_camera.shape != (4, 4):
-        raise InvalidInputError("the camera pose must be a finite 4x4 matrix")
-    x0, x1, y0, y1 = config.workspace
-    if T_world_table is None:
-        sample = dense_points(depth, intrinsics, T_world_camera, PLANE_STRIDE).reshape(-1, 3)
-        in_box = (
-            (sample[:, 0] >= x0)
-            & (sample[:, 0] <= x1)
-            & (sample[:, 1] >= y0)
-            & (sample[:, 1] <= y1)
-        )
-        if in_box.sum() < 100:
-            raise InvalidInputError(
-                f"the workspace {config.workspace} holds {int(in_box.sum())} sampled depth points: "
-                "is the camera pose right?"
+    """The one object to push: the only one on the table, the one at `pick` (x, y in the table
+    frame), or the `largest`; several objects and no choice is refused in one line listing them.
+    The chosen object must be wholly in view (its pose would be wrong otherwise)."""
+    table = perceive_objects(depth, intrinsics, T_world_camera, config, T_world_table, colour)
+    return table.choose(pick, largest)
+
+
+@dataclass
+class TableObjects:
+    """What one frame shows: every object on the table (largest first) and the table."""
+
+    objects: list[Perception]
+    T_world_table: np.ndarray
+    used_colour: bool
+
+    def choose(
+        self,
+        pick: tuple[float, float] | None = None,
+        largest: bool = False,
+        tolerance: float = PICK_TOLERANCE_M,
+    ) -> Perception:
+        """The object at `pick` (table frame, within `tolerance`), the largest, or the only one
+        wholly in view; checked whole. The others are kept with it (`others`)."""
+        whole = [o for o in self.objects if o.is_whole()]
+        if pick is not None:
+            chosen = self.at(pick, tolerance)
+        elif largest:
+            chosen = (whole or self.objects)[0]
+        elif len(whole) == 1 or len(self.objects) == 1:
+            chosen = (whole or self.objects)[0]
+        else:
+            raise SeveralObjectsError(
+                f"{len(self.objects)} objects on the table: {self.listing()}; choose one "
+                "(--pick X,Y in the table frame, or --largest)"
             )
-        normal, offset, inlier_fraction = fit_plane(sample[in_box], config.plane_distance)
-        _check_table(normal, offset, T_world_camera)
-        T_world_table = table_frame(normal, offset)
-    else:
-        inlier_fraction = float("nan")
-    points = dense_points(depth, intrinsics, np.linalg.inv(T_world_table) @ T_world_camera)
-    x, y, z = points[..., 0], points[..., 1], points[..., 2]
-    with np.errstate(invalid="ignore"):
-        in_box = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z < config.max_height)
-        keep = in_box & (z > config.min_height)
-    seen_index = np.flatnonzero(in_box)
-    seen = points.reshape(-1, 3)[seen_index]
-    seen_cells = _flat_cells(seen[:, :2], config)
-    high = keep.reshape(-1)[seen_index]
-    pixel_index, candidates, cells = seen_index[high], seen[high], seen_cells[high]
-    mask = _clean(_rasterise(cells, seen_cells, config), config)
-    inside = cells >= 0
-    on_object = np.zeros(len(candidates), bool)
-    on_object[inside] = mask.reshape(-1)[cells[inside]] > 0
-    heights = np.zeros(depth.size, np.float32)
-    heights[pixel_index[on_object]] = candidates[on_object, 2]
-    mask_image = _image_mask(heights.reshape(depth.shape), config)
-    border = np.concatenate([mask_image[0], mask_image[-1], mask_image[:, 0], mask_image[:, -1]])
-    if border.any():
-        raise InvalidInputError(
-            "the object is cut off by the edge of the camera's view: move the camera or the object"
+        chosen.check_whole()
+        chosen.others = [o for o in self.objects if o is not chosen]
+        return chosen
+
+    def at(self, xy: tuple[float, float], tolerance: float = PICK_TOLERANCE_M) -> Perception:
+        """The object whose top-down mask is nearest `xy`, within `tolerance`, else refused."""
+        distances = [o.distance_to(xy) for o in self.objects]
+        best = int(np.argmin(distances))
+        if distances[best] > tolerance:
+            raise InvalidInputError(
+                f"no object at ({xy[0]:.3f}, {xy[1]:.3f}) m (nearest {distances[best] * 100:.1f}"
+                f" cm away); the objects: {self.listing()}"
+            )
+        return self.objects[best]
+
+    def listing(self) -> str:
+        return "; ".join(
+            f"#{i + 1} at ({o.pose[0]:.3f}, {o.pose[1]:.3f}) m, {o.area_m2 * 1e4:.0f} cm²"
+            for i, o in enumerate(self.objects)
         )
+
+    def union_image(self) -> np.ndarray:
+        """(H, W) uint8 0/255: every object's image mask together."""
+        out = np.zeros_like(self.objects[0].mask_image)
+        for o in self.objects:
+            out |= o.mask_image
+        return out
+
+
+def _nothing_there(config: PerceptionConfig) -> InvalidInputError:
+    return InvalidInputError(
+        f"no object on the table in the workspace (nothing rises {config.min_height * 1000:.0f}"
+        f" mm above it over {config.min_area * 1e4:.0f} cm^2)"
+    )
+
+
+def _fit_table(
+    depth: np.ndarray, intrinsics: Intrinsics, T_world_camera: np.ndarray, config: PerceptionConfig
+) -> tuple[np.ndarray, float]:
+    x0, x1, y0, y1 = config.workspace
+    sample = dense_points(depth, intrinsics, T_world_camera, PLANE_STRIDE).reshape(-1, 3)
+    in_box = (
+        (sample[:, 0] >= x0) & (sample[:, 0] <= x1) & (sample[:, 1] >= y0) & (sample[:, 1] <= y1)
+    )
+    if in_box.sum() < 100:
+        raise InvalidInputError(
+            f"the workspace {config.workspace} holds {int(in_box.sum())} sampled depth points: "
+            "is the camera pose right?"
+        )
+    normal, offset, inlier_fraction = fit_plane(sample[in_box], config.plane_distance)
+    _check_table(normal, offset, T_world_camera)
+    return table_frame(normal, offset), inlier_fraction
+
+
+def _image_min_pixels(depth: np.ndarray, pixels: np.ndarray, intrinsics: Intrinsics,
+                      area: float) -> int:
+    """About how many image pixels `area` (m²) covers at the objects' distance."""
+    distance = float(np.median(depth[pixels])) if pixels.any() else 1.0
+    return max(4, int(area / (distance / intrinsics.fx) / (distance / intrinsics.fy)))
+
+
+@dataclass(frozen=True)
+class _FramePoints:
+    """One frame's table-frame points and their top-down cells (-1: outside the workspace),
+    the points seen per cell, and the image rectangle the objects were looked for in."""
+
+    points: np.ndarray  # (H * W, 3)
+    cells: np.ndarray  # (H * W,)
+    seen: np.ndarray  # (size, size)
+    region: tuple[slice, slice]
+    shape: tuple[int, int]
+    config: PerceptionConfig
+    T_world_table: np.ndarray
+
+    def pixel_index(self, crop_mask: np.ndarray) -> np.ndarray:
+        """The flat image indices of a mask over `region`."""
+        rows, cols = np.nonzero(crop_mask)
+        return (rows + self.region[0].start) * self.shape[1] + cols + self.region[1].start
+
+
+def _one_object(crop_mask: np.ndarray, frame: _FramePoints) -> Perception | None:
+    """One instance's masks and pose from its image pixels (a mask over the frame's region);
+    None for a speck."""
+    config = frame.config
+    index = frame.pixel_index(crop_mask)
+    index = index[frame.cells[index] >= 0]
+    if len(index) == 0:
+        return None
+    mask = _clean(_rasterise(frame.cells[index], frame.seen, config), config)
+    if mask is None:
+        return None
     pose, extent = mask_pose(mask, config.metres_per_pixel, config.centre)
+    z = frame.points[index, 2]
+    above = z > config.min_height
+    mask_image = np.zeros(frame.shape, np.uint8)
+    mask_image[frame.region] = crop_mask * np.uint8(255)
     return Perception(
         mask_topdown=mask,
         mask_image=mask_image,
         pose=pose,
         area_m2=float(mask.sum() * config.metres_per_pixel**2),
         extent_m=extent,
-        height_m=float(np.percentile(candidates[on_object, 2], TOP_PERCENTILE)),
-        T_world_table=T_world_table,
+        height_m=float(np.percentile(z[above] if above.any() else z, TOP_PERCENTILE)),
+        T_world_table=frame.T_world_table,
         centre=config.centre,
         metres_per_pixel=config.metres_per_pixel,
-        stats={"object_points": int(on_object.sum()), "plane_inlier_fraction": inlier_fraction},
+        stats={"object_points": int(len(index))},
+        workspace=config.workspace,
+        join_max_area=config.join_max_area,
     )
+
+
+def _join_parts(objects: list[Perception], frame: _FramePoints) -> list[Perception]:
+    """Join the pieces that lie within `join_gap` of a larger object (a handle that depth broke
+    off), largest first; the rest are objects of their own."""
+    config = frame.config
+    gap_px = config.join_gap / config.metres_per_pixel
+    objects = sorted(objects, key=lambda o: -o.area_m2)
+    kept: list[Perception] = []
+    for piece in objects:
+        host = None
+        for position, big in enumerate(kept):
+            if not piece.joinable:
+                break
+            if big.area_m2 <= piece.area_m2:
+                continue
+            distance = cv2.distanceTransform(1 - big.mask_topdown, cv2.DIST_L2, 5)
+            if distance[piece.mask_topdown > 0].min() <= gap_px:
+                host = position
+                break
+        if host is None:
+            kept.append(piece)
+            continue
+        joined = (kept[host].mask_image | piece.mask_image)[frame.region] > 0
+        kept[host] = _one_object(joined, frame)
+    return kept
 
 
 #: The table may tilt this much from the world's horizontal (the world is the robot's base).
@@ -211,53 +451,27 @@ def _counts(flat: np.ndarray, config: PerceptionConfig) -> np.ndarray:
     return np.bincount(flat[flat >= 0], minlength=n).reshape(config.size, config.size)
 
 
-def _rasterise(
-    object_cells: np.ndarray, seen_cells: np.ndarray, config: PerceptionConfig
-) -> np.ndarray:
+def _rasterise(object_cells: np.ndarray, seen: np.ndarray, config: PerceptionConfig) -> np.ndarray:
     """A cell is the object's when most of the points seen in it are (an unbiased edge: a cell
     the object only grazes is mostly table); a cell without table points (occluded) counts as
     the object's as soon as it has object points."""
-    on_object, seen = _counts(object_cells, config), _counts(seen_cells, config)
+    on_object = _counts(object_cells, config)
     return ((on_object > 0) & (2 * on_object >= seen)).astype(np.uint8)
 
 
-def _clean(raw: np.ndarray, config: PerceptionConfig) -> np.ndarray:
-    """Close small gaps, drop specks, join the parts of one object, refuse none / several /
-    an object cut by the workspace edge."""
+def _clean(raw: np.ndarray, config: PerceptionConfig) -> np.ndarray | None:
+    """One object's top-down cells: small gaps closed, its largest part and the parts near it
+    (specks dropped), holes filled (the pushed outline is the outer one); None for a speck."""
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
     closed = cv2.morphologyEx(raw, cv2.MORPH_CLOSE, kernel)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(closed, connectivity=8)
     min_pixels = config.min_area / config.metres_per_pixel**2
     blobs = [i for i in range(1, count) if stats[i, cv2.CC_STAT_AREA] >= min_pixels]
     if not blobs:
-        raise InvalidInputError(
-            f"no object on the table in the workspace (nothing rises {config.min_height * 1000:.0f}"
-            f" mm above it over {config.min_area * 1e4:.0f} cm^2)"
-        )
-    blobs.sort(key=lambda i: -stats[i, cv2.CC_STAT_AREA])
-    body = (labels == blobs[0]).astype(np.uint8)
-    gap_px = config.join_gap / config.metres_per_pixel
-    distance = cv2.distanceTransform(1 - body, cv2.DIST_L2, 5)
-    others = []
-    for i in blobs[1:]:
-        if distance[labels == i].min() <= gap_px:
-            body |= (labels == i).astype(np.uint8)
-        else:
-            others.append(i)
-    if others:
-        raise InvalidInputError(
-            f"{len(others) + 1} objects on the table (blobs more than "
-            f"{config.join_gap * 100:.1f} cm apart); pushbot pushes one at a time"
-        )
-    body = cv2.morphologyEx(
-        body, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
-    )
-    body = _fill_holes(body)
-    if _touches_edge(body, config):
-        raise InvalidInputError(
-            "the object touches the workspace edge: move it inward or widen the workspace"
-        )
-    return body
+        return None
+    body = np.isin(labels, blobs).astype(np.uint8)
+    body = cv2.morphologyEx(body, cv2.MORPH_CLOSE, kernel)
+    return _fill_holes(body)
 
 
 def _fill_holes(mask: np.ndarray) -> np.ndarray:
@@ -268,30 +482,22 @@ def _fill_holes(mask: np.ndarray) -> np.ndarray:
     return mask | (1 - flood[1:-1, 1:-1])
 
 
-def _touches_edge(mask: np.ndarray, config: PerceptionConfig) -> bool:
-    x0, x1, y0, y1 = config.workspace
+def _touches_edge(
+    mask: np.ndarray,
+    workspace: tuple[float, float, float, float],
+    metres_per_pixel: float,
+    centre: tuple[float, float],
+) -> bool:
+    x0, x1, y0, y1 = workspace
     rows, cols = np.nonzero(mask)
-    xy = pixel_to_world(
-        np.stack([rows, cols], 1), config.metres_per_pixel, config.size, config.centre
-    )
-    margin = 1.5 * config.metres_per_pixel
+    xy = pixel_to_world(np.stack([rows, cols], 1), metres_per_pixel, mask.shape[0], centre)
+    margin = 1.5 * metres_per_pixel
     return bool(
         (xy[:, 0] < x0 + margin).any()
         or (xy[:, 0] > x1 - margin).any()
         or (xy[:, 1] < y0 + margin).any()
         or (xy[:, 1] > y1 - margin).any()
     )
-
-
-def _image_mask(heights: np.ndarray, config: PerceptionConfig) -> np.ndarray:
-    """The object's pixels (height > 0 where the object is) without its side walls: 0/255."""
-    on = heights > 0
-    square3 = np.ones((3, 3), np.uint8)
-    step = cv2.dilate(heights, square3) - cv2.erode(np.where(on, heights, np.inf), square3)
-    top = cv2.dilate(heights, np.ones((5, 5), np.uint8))
-    wall = on & (step > config.wall_step) & (heights < config.wall_fraction * top)
-    mask = cv2.morphologyEx((on & ~wall).astype(np.uint8), cv2.MORPH_OPEN, square3)
-    return (_fill_holes(mask) * 255).astype(np.uint8)
 
 
 def mask_pose(

@@ -50,3 +50,14 @@ scene:
   surface_friction: 0.5
   contact_friction: 0.5
   height: 0.02                # the object's extrusion (m)
+  # Further objects on the table (none by default): clutter for perception to find and for the
+  # pushed object to run into. Each is a library `shape` or a `polygon` file, at `pose`, with
+  # `height` (m, default 0.02, at least 0.01) and `mass` (kg, default 0.2); footprints must not
+  # overlap. Uncomment to try:
+  # others:
+  #   - shape: circle_7
+  #     pose: [0.42, 0.13, 0.0]
+  #   - shape: l_shape_12x9
+  #     pose: [0.32, -0.13, 30.0]
+  #     height: 0.03
+  #     mass: 0.1

@@ -19,6 +19,10 @@ class InvalidInputError(PushbotError):
     """A user-supplied input (file, argument, polygon, frame) cannot be used."""
 
 
+class SeveralObjectsError(InvalidInputError):
+    """Several objects are on the table and none was chosen."""
+
+
 class DependencyError(PushbotError):
     """An optional package (a hardware SDK extra) is not installed."""
 

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from hardware.errors import InvalidInputError, PushbotError
+from hardware.errors import InvalidInputError, PushbotError, SafetyError
 
 
 class CheckpointError(PushbotError):
@@ -28,3 +28,8 @@ class SessionFault(PushbotError):
 
 class ObjectUnfitError(InvalidInputError):
     """The object on the table is too flat or too tall for the rig's pusher (exit code 2)."""
+
+
+class PathBlockedError(SafetyError):
+    """A push whose path would hit an object other than the one pushed: refused before it
+    moves."""

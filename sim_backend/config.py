@@ -103,11 +103,52 @@ class SimPusherConfig(PusherConfig):
         require(self.ik_tolerance > 0, "ik_tolerance", "must be > 0")
 
 
+#: The most further objects a scene holds (each gets its own colour).
+MAX_OTHERS = 8
+#: A further object may weigh at most this many times the pushed object: the table's contact
+#: stiffness is set for the pushed object, so a heavier one sinks more (0.1 mm at equal mass).
+OTHER_MASS_RATIO = 10.0
+
+
+@dataclass(frozen=True)
+class OtherObjectConfig:
+    """A further object on the simulated table (clutter for perception, an obstacle to push
+    into): a library shape or a polygon file, at a table pose (x, y m, yaw deg), uniform."""
+
+    pose: tuple[float, float, float]
+    shape: str | None = None
+    #: A polygon file (as `scene.polygon`) instead of `shape`.
+    polygon: str | None = None
+    #: Its extrusion (m): at least 1 cm, so that its sides rise above the pushed object's tip
+    #: stops and meet the pusher.
+    height: float = 0.02
+    mass: float = 0.2
+
+    def __post_init__(self) -> None:
+        require(self.shape is not None or self.polygon is not None, "shape",
+                "missing: give a library shape (shape) or a polygon file (polygon)")  # fmt: skip
+        require(self.shape is None or self.polygon is None, "polygon",
+                "give either shape or polygon, not both")  # fmt: skip
+        for key in ("shape", "polygon"):
+            require(getattr(self, key) != "", key, "must not be empty")
+        require(abs(self.pose[0]) <= 2 and abs(self.pose[1]) <= 2, "pose", "x, y within ±2 m")
+        require(abs(self.pose[2]) <= 360, "pose", "yaw within ±360°")
+        require(0.01 <= self.height <= 0.3, "height", "must be within 0.01..0.3 m")
+        lo, hi = SUPPORTED_MASS_KG
+        require(lo <= self.mass <= hi, "mass", f"must be within {lo:g}..{hi:g} kg")
+
+    @property
+    def source(self) -> str:
+        """What it is, for messages: `shape 'name'` or `polygon 'file'`."""
+        return f"shape {self.shape!r}" if self.shape is not None else f"polygon {self.polygon!r}"
+
+
 @register_world(SCENE, "sim_backend.sim_scene:SimScene.for_rig")
 @dataclass(frozen=True)
 class SceneConfig:
-    """The simulated table's one object: a library shape, or a polygon file's (a perceived
-    object's twin, say), at a table pose (x, y m, yaw deg)."""
+    """The simulated table's object that the pushes act on: a library shape, or a polygon
+    file's (a perceived object's twin, say), at a table pose (x, y m, yaw deg); and `others`,
+    further objects on the same table."""
 
     shape: str = "rect_10x8"
     #: A polygon file (JSON/YAML, or `pushbot perceive`'s object.json) instead of `shape`.
@@ -121,8 +162,11 @@ class SceneConfig:
     inertia_ratio: float = 1.0
     #: The object's height: the extrusion of its polygon (m; the library's shapes are 2 cm).
     height: float = 0.02
+    #: Further objects on the table, dynamic too (none by default).
+    others: tuple[OtherObjectConfig, ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "others", tuple(self.others))
         require(0.002 <= self.height <= 0.3, "height", "must be within 0.002..0.3 m")
         require(abs(self.pose[0]) <= 2 and abs(self.pose[1]) <= 2, "pose", "x, y within ±2 m")
         require(all(abs(c) <= 0.2 for c in self.com), "com", "x, y within ±0.2 m")
@@ -135,3 +179,11 @@ class SceneConfig:
         f_lo, f_hi = SUPPORTED_FRICTION
         for key in ("surface_friction", "contact_friction"):
             require(f_lo <= getattr(self, key) <= f_hi, key, f"must be within {f_lo:g}..{f_hi:g}")
+        require(len(self.others) <= MAX_OTHERS, "others", f"at most {MAX_OTHERS} objects")
+        for i, other in enumerate(self.others):
+            require(isinstance(other, OtherObjectConfig), f"others[{i}]",
+                    "expected an OtherObjectConfig")  # fmt: skip
+            require(other.mass <= OTHER_MASS_RATIO * self.mass, f"others[{i}].mass",
+                    f"{other.mass:g} kg is more than {OTHER_MASS_RATIO:g} x the pushed object's "
+                    f"{self.mass:g} kg (scene.mass): the table's contact stiffness is set for "
+                    "that object, so a heavier one would sink into the table")  # fmt: skip

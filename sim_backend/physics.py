@@ -54,6 +54,10 @@ GRAVITY = 9.81
 CONTACT_PROCESSING_M = 0.0005
 #: The tilt is read every this many solver steps during a push (about 33 ms at 240 Hz).
 TILT_EVERY = 8
+#: The pushed object's colour.
+OBJECT_RGBA = (0.85, 0.45, 0.2, 1.0)
+#: A further object's collision sides start this far above the pushed object's tip stops (m).
+SIDE_CLEARANCE = 0.001
 
 
 def support_centres(vertices: np.ndarray, count: int, samples: int = 60) -> np.ndarray:
@@ -160,6 +164,50 @@ class PushOutcome:
         )
 
 
+def place_body(
+    client: int, body: int, com_local: np.ndarray, pose: np.ndarray, sink: float = 0.0
+) -> None:
+    """Put a body's object frame (its CoM at `com_local` in it) at world (x, y, θ), at rest,
+    its frame's origin `sink` below the floor (0: its supports just touch it)."""
+    x, y, th = (float(v) for v in pose)
+    com_xy = np.array([x, y]) + rotation(th) @ com_local[:2]
+    quat = p.getQuaternionFromEuler([0.0, 0.0, th])
+    z = com_local[2] if sink == 0.0 else com_local[2] - sink
+    p.resetBasePositionAndOrientation(body, [com_xy[0], com_xy[1], z], quat, physicsClientId=client)
+    p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=client)
+
+
+def body_pose(client: int, body: int, com_local: np.ndarray) -> np.ndarray:
+    """World (x, y, θ) of a body's object frame: pybullet reports its CoM frame, which sits at
+    `com_local` in the object frame."""
+    com, quat = p.getBasePositionAndOrientation(body, physicsClientId=client)
+    th = p.getEulerFromQuaternion(quat)[2]
+    origin = np.array(com[:2]) - rotation(th) @ com_local[:2]
+    return np.array([origin[0], origin[1], th])
+
+
+@dataclass(frozen=True)
+class OtherObject:
+    """A further object in a push world (`PushWorld.add_other_object`): one dynamic body."""
+
+    client: int
+    body: int
+    #: The centre of mass in the object frame (the footprint's centroid, half-way up).
+    com_local: np.ndarray
+    #: The footprint in the object frame (m).
+    vertices: np.ndarray
+    #: How far its supports sink into the floor at rest (m).
+    sink: float
+
+    def set_pose(self, pose: np.ndarray) -> None:
+        """Place its object frame at world (x, y, θ), at rest on the floor."""
+        place_body(self.client, self.body, self.com_local, pose, self.sink)
+
+    def pose(self) -> np.ndarray:
+        """World (x, y, θ) of its object frame (not the CoM frame pybullet reports)."""
+        return body_pose(self.client, self.body, self.com_local)
+
+
 class PushWorld:
     """A pybullet DIRECT world with a floor, one object and a kinematic spherical pusher."""
 
@@ -211,6 +259,94 @@ class PushWorld:
         s = self.settings
         if self.body is not None:
             p.removeBody(self.body, physicsClientId=self.client)
+        n_support = s.support_points
+        com = np.array([props.com_x, props.com_y])
+        self.body, self._com_local = self._create_prism(
+            vertices, props.mass, com, props.inertia_ratio, s.thickness, OBJECT_RGBA,
+            feet=self._tip_stop_span(), side_bottom=None,
+        )  # fmt: skip
+        # Soft floor contact: each support sinks `support_sink` under an equal share of the weight.
+        stiffness = props.mass * GRAVITY / (n_support * max(s.support_sink, 1e-9))
+        damping = 2.0 * math.sqrt(stiffness * props.mass / n_support)
+        floor_dynamics: dict[str, float] = {"lateralFriction": props.surface_friction}
+        if s.support_sink > 0:
+            floor_dynamics.update(contactStiffness=stiffness, contactDamping=damping)
+        p.changeDynamics(self.floor, -1, **floor_dynamics, physicsClientId=self.client)
+        p.changeDynamics(
+            self.pusher,
+            -1,
+            lateralFriction=props.contact_friction,
+            physicsClientId=self.client,
+        )
+        self.vertices = np.asarray(vertices, dtype=float)
+        self.properties = props
+
+    def add_other_object(
+        self, vertices: np.ndarray, mass: float, height: float, rgba: tuple[float, ...]
+    ) -> OtherObject:
+        """Add a further dynamic object (an uniform extruded polygon `height` m tall, its centre
+        of mass at the footprint's centroid) that the pushed object and the pusher can push; it
+        is parked at the origin: place it with `OtherObject.set_pose`. Load the pushed object
+        first: the table's contact stiffness and friction are set for it.
+
+        It stands on support spheres as the pushed object does and gets the same friction (1.0:
+        the table's coefficient is the floor's, so between two objects it is 1.0). It has no tip
+        stops, and its sides collide only from above the pushed object's tip stops (and just
+        below the pusher's lowest point) upwards: the stops, 15 mm outside the pushed object's
+        footprint, pass under it instead of striking it before the faces meet (its visual shape
+        is the whole extrusion).
+        """
+        self._require_object()
+        assert self.properties is not None
+        s = self.settings
+        # each support sinks in proportion to the object's weight (the floor's stiffness is
+        # the pushed object's): place it there, at rest
+        sink = s.support_sink * mass / self.properties.mass
+        feet = self._tip_stop_span()
+        bottom = None if feet is None else feet[1] + 2.0 * MESH_MARGIN + SIDE_CLEARANCE + sink
+        top = 2.0 * s.support_radius - s.support_sink + height
+        if bottom is not None and bottom > top - 0.002:
+            raise SimulationError(
+                f"an object {height * 1000:.1f} mm tall is too low to push: its sides collide "
+                f"from {bottom * 1000:.1f} mm up, above its tip stops"
+            )
+        centroid = Polygon(vertices).centroid
+        com = np.array([centroid.x, centroid.y])
+        body, com_local = self._create_prism(
+            vertices, mass, com, 1.0, height, rgba, feet=None, side_bottom=bottom
+        )
+        other = OtherObject(self.client, body, com_local, np.asarray(vertices, dtype=float), sink)
+        other.set_pose(np.zeros(3))
+        return other
+
+    def _tip_stop_span(self) -> tuple[float, float] | None:
+        """The z range of the tip stops' feet in the object's frame (before pybullet's margin
+        pads them), or None without tip stops."""
+        s = self.settings
+        if s.tip_stop_gap is None:
+            return None
+        z0 = s.tip_stop_gap + MESH_MARGIN  # feet clear of the floor at rest (margin included)
+        # and 1 mm below the pusher's lowest point (both padded by the margin)
+        z1 = max(z0 + 1e-4, min(z0 + 0.001, self.push_height - s.pusher_radius - 0.002))
+        return z0, z1
+
+    def _create_prism(
+        self,
+        vertices: np.ndarray,
+        mass: float,
+        com: np.ndarray,
+        inertia_ratio: float,
+        thickness: float,
+        rgba: tuple[float, ...],
+        feet: tuple[float, float] | None,
+        side_bottom: float | None,
+    ) -> tuple[int, np.ndarray]:
+        """A dynamic body: the polygon extruded `thickness` on support spheres (the exact convex
+        split, padded back by pybullet's margin), with tip-stop feet over the z range `feet`
+        (None: none) and the collision sides starting at `side_bottom` (None: at the bottom;
+        the visual shape is always the whole extrusion). Returns the body and its centre of
+        mass in the object frame."""
+        s = self.settings
         pieces = convex_split(vertices)
         n_support = s.support_points
         supports = support_centres(vertices, n_support)
@@ -218,15 +354,13 @@ class PushWorld:
         # Every convex piece is one object of a single OBJ file, which pybullet loads as one
         # compound of convex hulls: no limit on the pieces (a shape array keeps only 16 shapes).
         collision_path = Path(self._tmp.name) / f"pieces-{uuid.uuid4().hex}.obj"
-        prisms = [(q, lift, lift + s.thickness) for q in collision_pieces(vertices)]
-        if s.tip_stop_gap is not None:  # feet clear of the floor at rest (margin included)
-            z0 = s.tip_stop_gap + MESH_MARGIN
-            # and 1 mm below the pusher's lowest point (both padded by the margin)
-            z1 = max(z0 + 1e-4, min(z0 + 0.001, self.push_height - s.pusher_radius - 0.002))
-            prisms += [(foot, z0, z1) for foot in tip_stops(vertices, s.tip_stop_reach)]
+        side0 = lift if side_bottom is None else max(lift, side_bottom)
+        prisms = [(q, side0, lift + thickness) for q in collision_pieces(vertices)]
+        if feet is not None:
+            prisms += [(foot, *feet) for foot in tip_stops(vertices, s.tip_stop_reach)]
         _write_prisms_obj(collision_path, prisms)
         visual_path = Path(self._tmp.name) / f"visual-{uuid.uuid4().hex}.obj"
-        _write_prisms_obj(visual_path, [(q, lift, lift + s.thickness) for q in pieces])
+        _write_prisms_obj(visual_path, [(q, lift, lift + thickness) for q in pieces])
         types = [p.GEOM_MESH] + [p.GEOM_SPHERE] * n_support
         radii = [0.0] + [s.support_radius] * n_support
         files = [str(collision_path)] + [""] * n_support
@@ -245,30 +379,26 @@ class PushWorld:
             p.GEOM_MESH,
             fileName=str(visual_path),
             meshScale=[1, 1, 1],
-            rgbaColor=[0.85, 0.45, 0.2, 1.0],
+            rgbaColor=list(rgba),
             physicsClientId=self.client,
         )
-        com = np.array([props.com_x, props.com_y])
-        self._com_local = np.array([com[0], com[1], lift + s.thickness / 2.0])
-        self.body = p.createMultiBody(
-            baseMass=props.mass,
+        com_local = np.array([com[0], com[1], lift + thickness / 2.0])
+        body = p.createMultiBody(
+            baseMass=mass,
             baseCollisionShapeIndex=shape,
             baseVisualShapeIndex=visual,
-            baseInertialFramePosition=self._com_local.tolist(),
+            baseInertialFramePosition=com_local.tolist(),
             baseInertialFrameOrientation=[0.0, 0.0, 0.0, 1.0],
             useMaximalCoordinates=1,
             physicsClientId=self.client,
         )
-        inertia = prism_inertia(vertices, props.mass, s.thickness, com)
-        inertia[2] *= props.inertia_ratio
-        # Soft floor contact: each support sinks `support_sink` under an equal share of the weight.
-        stiffness = props.mass * GRAVITY / (n_support * max(s.support_sink, 1e-9))
-        damping = 2.0 * math.sqrt(stiffness * props.mass / n_support)
+        inertia = prism_inertia(vertices, mass, thickness, com)
+        inertia[2] *= inertia_ratio
         p.changeDynamics(
-            self.body,
+            body,
             -1,
             lateralFriction=1.0,
-            mass=props.mass,
+            mass=mass,
             localInertiaDiagonal=inertia.tolist(),
             linearDamping=0.0,
             angularDamping=0.0,
@@ -277,36 +407,16 @@ class PushWorld:
             contactProcessingThreshold=CONTACT_PROCESSING_M,
             physicsClientId=self.client,
         )
-        floor_dynamics: dict[str, float] = {"lateralFriction": props.surface_friction}
-        if s.support_sink > 0:
-            floor_dynamics.update(contactStiffness=stiffness, contactDamping=damping)
-        p.changeDynamics(self.floor, -1, **floor_dynamics, physicsClientId=self.client)
-        p.changeDynamics(
-            self.pusher,
-            -1,
-            lateralFriction=props.contact_friction,
-            physicsClientId=self.client,
-        )
-        self.vertices = np.asarray(vertices, dtype=float)
-        self.properties = props
+        return body, com_local
 
     def set_pose(self, pose: np.ndarray) -> None:
         """Place the object frame at world (x, y, θ), at rest, resting on the floor."""
         self._require_object()
-        x, y, th = (float(v) for v in pose)
-        com_xy = np.array([x, y]) + rotation(th) @ self._com_local[:2]
-        quat = p.getQuaternionFromEuler([0.0, 0.0, th])
-        p.resetBasePositionAndOrientation(
-            self.body, [com_xy[0], com_xy[1], self._com_local[2]], quat, physicsClientId=self.client
-        )
-        p.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+        place_body(self.client, self.body, self._com_local, pose)
 
     def pose(self) -> np.ndarray:
         """World (x, y, θ) of the object frame (not the CoM frame pybullet reports)."""
-        com, quat = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
-        th = p.getEulerFromQuaternion(quat)[2]
-        origin = np.array(com[:2]) - rotation(th) @ self._com_local[:2]
-        return np.array([origin[0], origin[1], th])
+        return body_pose(self.client, self.body, self._com_local)
 
     def up_z(self) -> float:
         """The vertical component of the object's up axis (1 when flat)."""

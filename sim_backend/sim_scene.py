@@ -1,9 +1,12 @@
-"""The simulated rig's world: a table, one object and an xArm-like arm in one pybullet client.
+"""The simulated rig's world: a table, the object, any further objects and an xArm-like arm in
+one pybullet client.
 
 The world frame is the robot's base frame with the table surface at z = 0. The push physics are
 the dataset's (`PushWorld`): the object, its support spheres and the spherical pusher tip. The
-arm is kinematic (IK + reset joint states) and collides with nothing; its tip drives the pusher
-sphere through a constraint, so the tip's contact carries the solver's friction.
+further objects (`scene.others`) are dynamic bodies of the same construction, which the object
+and the pusher push. The arm is kinematic (IK + reset joint states) and collides with nothing;
+its tip drives the pusher sphere through a constraint, so the tip's contact carries the solver's
+friction.
 """
 
 from __future__ import annotations
@@ -15,26 +18,46 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
+from shapely.affinity import rotate, translate
+from shapely.geometry import Polygon
 
 from hardware.errors import ConfigError, InvalidInputError
 from sim_backend.bullet import p
-from sim_backend.config import SceneConfig
-from sim_backend.physics import PushWorld
+from sim_backend.config import MAX_OTHERS, SceneConfig
+from sim_backend.errors import SimulationError
+from sim_backend.physics import OtherObject, PushWorld
 from sim_backend.planar import DATASET_SETTINGS, SimSettings
 from sim_backend.properties import ObjectProperties
-from sim_backend.shapes import get_shape, load_polygon_file
+from sim_backend.shapes import Shape, get_shape, load_polygon_file
 
 TABLE_RGBA = (0.55, 0.5, 0.45, 1.0)
+#: The further objects' colours, in order: far from the table's grey-brown, the object's orange
+#: (`physics.OBJECT_RGBA`) and one another.
+OTHER_RGBA = (
+    (0.15, 0.35, 0.9, 1.0),  # blue
+    (0.15, 0.75, 0.25, 1.0),  # green
+    (0.75, 0.2, 0.85, 1.0),  # violet
+    (0.95, 0.9, 0.1, 1.0),  # yellow
+    (0.1, 0.85, 0.85, 1.0),  # cyan
+    (0.6, 0.05, 0.1, 1.0),  # dark red
+    (1.0, 0.55, 0.75, 1.0),  # pink
+    (0.1, 0.1, 0.45, 1.0),  # navy
+)
+assert len(OTHER_RGBA) >= MAX_OTHERS
+#: Footprints that share more than this area overlap (m²; touching ones do not).
+OVERLAP_M2 = 1e-8
 
 
 class SimScene:
     """One pybullet world shared by the simulated camera and pusher; calls hold `lock`."""
 
     def __init__(self, scene: SceneConfig, settings: SimSettings = DATASET_SETTINGS) -> None:
-        try:
-            shape = load_polygon_file(scene.polygon) if scene.polygon else get_shape(scene.shape)
-        except InvalidInputError as exc:
-            raise ConfigError(f"scene.{'polygon' if scene.polygon else 'shape'}: {exc}") from None
+        shape = _scene_shape(scene.polygon, scene.shape, "scene")
+        other_shapes = [
+            _scene_shape(o.polygon, o.shape, f"scene.others[{i}]")
+            for i, o in enumerate(scene.others)
+        ]
+        _refuse_overlaps(scene, shape, other_shapes)
         self.config = scene
         self.lock = threading.RLock()
         self.world = PushWorld(replace(settings, thickness=scene.height))
@@ -53,6 +76,18 @@ class SimScene:
         self.world.load_object(shape.vertices, props)
         x, y, yaw_deg = scene.pose
         self.world.set_pose(np.array([x, y, math.radians(yaw_deg)]))
+        #: The further objects' bodies, in the order of `scene.others`.
+        self.others: list[OtherObject] = []
+        for i, (other, other_shape) in enumerate(zip(scene.others, other_shapes, strict=True)):
+            try:
+                body = self.world.add_other_object(
+                    other_shape.vertices, other.mass, other.height, OTHER_RGBA[i]
+                )
+            except SimulationError as exc:
+                self.world.close()
+                raise ConfigError(f"scene.others[{i}].height: {exc}") from None
+            body.set_pose(_table_pose(other.pose))
+            self.others.append(body)
         self.world.settle()
         self._add_table()
 
@@ -110,6 +145,12 @@ class SimScene:
         with self.lock:
             return self.world.pose()
 
+    def other_poses(self) -> list[np.ndarray]:
+        """Each further object's table pose (x, y, θ) in the frame of its polygon (not the CoM
+        frame pybullet reports), in the order of `scene.others`."""
+        with self.lock:
+            return [other.pose() for other in self.others]
+
     def place_object(self, pose: np.ndarray) -> None:
         """Put the object at table pose (x, y, θ), at rest (a resumed session: where it was).
         Unlike `PushWorld.settle`, the pusher stays with the arm."""
@@ -121,3 +162,40 @@ class SimScene:
     def close(self) -> None:
         with self.lock:
             self.world.close()
+
+
+def _scene_shape(polygon: str | None, shape: str | None, key: str) -> Shape:
+    """The footprint a scene entry names (`key`: its place in the config, for the message)."""
+    try:
+        return load_polygon_file(polygon) if polygon else get_shape(str(shape))
+    except InvalidInputError as exc:
+        raise ConfigError(f"{key}.{'polygon' if polygon else 'shape'}: {exc}") from None
+
+
+def _table_pose(pose: tuple[float, float, float]) -> np.ndarray:
+    """A config's (x m, y m, yaw deg) as a table pose (x, y, θ rad)."""
+    x, y, yaw_deg = pose
+    return np.array([x, y, math.radians(yaw_deg)])
+
+
+def _footprint(shape: Shape, pose: tuple[float, float, float]) -> Polygon:
+    """The shape's outline on the table at a config's pose."""
+    placed = rotate(Polygon(shape.vertices), pose[2], origin=(0, 0), use_radians=False)
+    return translate(placed, pose[0], pose[1])
+
+
+def _refuse_overlaps(scene: SceneConfig, shape: Shape, other_shapes: list[Shape]) -> None:
+    """A ConfigError naming both entries when two footprints overlap as configured."""
+    source = f"polygon {scene.polygon!r}" if scene.polygon else f"shape {scene.shape!r}"
+    placed = [(f"the object (scene.{source})", _footprint(shape, scene.pose))]
+    for i, (other, other_shape) in enumerate(zip(scene.others, other_shapes, strict=True)):
+        name = f"scene.others[{i}] ({other.source} at {list(other.pose)})"
+        footprint = _footprint(other_shape, other.pose)
+        for earlier_name, earlier in placed:
+            area = footprint.intersection(earlier).area
+            if area > OVERLAP_M2:
+                raise ConfigError(
+                    f"scene.others[{i}].pose: {name} overlaps {earlier_name} by "
+                    f"{area * 1e4:.1f} cm² on the table: move one of them"
+                )
+        placed.append((name, footprint))

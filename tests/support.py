@@ -45,3 +45,25 @@ def umask(mask: int) -> Iterator[None]:
 def mode(path: os.PathLike[str] | str) -> int:
     """A file's permission bits."""
     return stat.S_IMODE(os.stat(path).st_mode)
+
+
+def write_sim_config(
+    path: os.PathLike[str] | str,
+    others: list[dict[str, object]] | None = None,
+    **scene: object,
+) -> os.PathLike[str]:
+    """Write a rig YAML like `configs/sim.yaml` at `path`, its `scene.others` set to `others`
+    (a list of mappings as the YAML holds them: shape or polygon, pose [x, y, yaw_deg], height,
+    mass) and any other `scene` keys overridden by `scene`; returns it (a `pathlib.Path`)."""
+    from pathlib import Path
+
+    import yaml
+
+    shipped = Path(__file__).resolve().parents[1] / "configs" / "sim.yaml"
+    data = yaml.safe_load(shipped.read_text())
+    data["scene"].update(scene)
+    if others is not None:
+        data["scene"]["others"] = others
+    path = Path(path)
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path

@@ -11,13 +11,14 @@ import cv2
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from shapely.geometry import Polygon
 
 from calibration.perception import PerceptionConfig, mask_pose, perceive
 from calibration.tracking import RotationTracker
 from hardware.errors import InvalidInputError
 from hardware.types import Intrinsics
 from pushbot.cli import main
-from pushbot.eval.perception import evaluate_masks
+from pushbot.eval.perception import TABLETOP_WORKSPACE, frame_iou, load_frames
 from sim_backend.config import SceneConfig, SimCameraConfig
 from sim_backend.geometry import rasterize_polygon
 from sim_backend.shapes import get_shape
@@ -29,10 +30,54 @@ K = Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
 
 
 def test_real_frames_image_masks_against_the_source_masks():
-    result = evaluate_masks(REAL)
-    ious = [f["iou"] for f in result["frames"]]
+    """Tuned on tabletop_depth; clutter_primesense, never tuned on, must meet the issue's
+    targets with colour; depth-only frames still work."""
+    config = PerceptionConfig(TABLETOP_WORKSPACE)
+    held_out = [frame_iou(f, config) for f in load_frames(REAL.parent / "clutter_primesense")]
+    ious = [f["iou"] for f in held_out]
     assert len(ious) == 5
-    assert min(ious) >= 0.7 and np.mean(ious) >= 0.85  # the issue's targets
+    assert min(ious) >= 0.75 and np.mean(ious) >= 0.88
+    assert all(f["objects"] >= 2 for f in held_out)  # two to six objects in each
+    tuned = [frame_iou(f, config, use_colour=False) for f in load_frames(REAL)]
+    assert all(f["objects"] == 1 for f in tuned)
+    assert min(f["iou"] for f in tuned) >= 0.7 and np.mean([f["iou"] for f in tuned]) >= 0.85
+
+
+def test_several_objects_are_listed_and_one_is_chosen(tmp_path, capsys):
+    """The five objects of a real clutter frame: refused in one line naming them, unless one
+    is picked; every object's mask, pose and outline written."""
+    clutter = REAL.parent / "clutter_primesense"
+    args = ["perceive", "--depth", str(clutter / "depth_0.npy"), "--color",
+            str(clutter / "color_0.png"), "--K", "525", "525", "319.5", "239.5",
+            "--camera-pose", str(clutter / "primesense.tf"), "--workspace", "0.24", "0.62",
+            "-0.3", "0.3"]  # fmt: skip
+    assert main([*args, "--out", str(tmp_path / "none")]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.count("\n") == 0 and "5 objects on the table: #1 at (" in error
+    assert not any((tmp_path / "none").glob("*"))
+    assert main([*args, "--out", str(tmp_path / "far"), "--pick", "0.1,0.1"]) == 2
+    assert "no object at (0.100, 0.100) m" in capsys.readouterr().err
+    listing_pick = (0.485, 0.042)  # the flashlight, #2 by size
+    assert main([*args, "--out", str(tmp_path / "pick"), "--pick", "0.485,0.042", "--json"]) == 0
+    chosen = json.loads(capsys.readouterr().out)
+    assert chosen["object_number"] == 2 and chosen["objects_found"] == 5
+    assert chosen["pose"]["x_m"] == pytest.approx(listing_pick[0], abs=0.01)
+    listing = json.loads((tmp_path / "pick" / "objects.json").read_text())
+    assert [o["number"] for o in listing["objects"]] == [1, 2, 3, 4, 5]
+    areas = [o["area_m2"] for o in listing["objects"]]
+    assert areas == sorted(areas, reverse=True)
+    labels = cv2.imread(str(tmp_path / "pick" / "objects_image.png"), cv2.IMREAD_GRAYSCALE)
+    chosen_mask = cv2.imread(str(tmp_path / "pick" / "mask_image.png"), cv2.IMREAD_GRAYSCALE)
+    assert set(np.unique(labels)) == {0, 1, 2, 3, 4, 5}
+    assert np.array_equal(labels == 2, chosen_mask > 0)
+    reference = cv2.imread(str(clutter / "segmask_0.png"), cv2.IMREAD_GRAYSCALE) > 0
+    union = labels > 0
+    assert (union & reference).sum() / (union | reference).sum() > 0.85
+    for entry in listing["objects"]:  # each outline is its mask's
+        polygon = Polygon(entry["outline_table_m"])
+        assert polygon.is_valid and polygon.area == pytest.approx(entry["area_m2"], rel=0.25)
+    assert main([*args, "--out", str(tmp_path / "big"), "--largest", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["object_number"] == 1
 
 
 def rotation_matrix(theta: float) -> np.ndarray:
@@ -110,8 +155,13 @@ def test_none_several_and_edge_objects_are_refused():
     depth, T = flat_scene([(200, 240, 150, 200), (200, 240, 400, 450)])
     with pytest.raises(InvalidInputError, match="2 objects on the table"):
         perceive(depth, K, T, config)
-    depth, T = flat_scene([(200, 240, 300, 340), (200, 240, 352, 380)])  # 1.0 cm apart: one
-    assert perceive(depth, K, T, config).area_m2 > 0
+    # a small piece 1.0 cm from a larger part is the same object (a handle depth broke off) ...
+    depth, T = flat_scene([(200, 240, 300, 340), (210, 230, 352, 370)])
+    assert perceive(depth, K, T, config).area_m2 > 15e-4
+    # ... two objects of their own size 1.0 cm apart are two
+    depth, T = flat_scene([(200, 240, 300, 340), (200, 240, 352, 380)])
+    with pytest.raises(InvalidInputError, match="2 objects on the table: #1 at"):
+        perceive(depth, K, T, config)
     depth, T = flat_scene([(200, 240, 0, 60)])  # at x = -0.3 m: beyond the workspace's edge
     with pytest.raises(InvalidInputError, match="touches the workspace edge"):
         perceive(depth, K, T, config)

@@ -188,7 +188,8 @@ def test_on_a_tilted_table_heights_count_from_its_highest_point_under_the_tool()
     normal = np.array([-math.sin(tilt), 0.0, math.cos(tilt)])  # rising with x
     table.T_world_table = table_frame(normal, 0.0)
     table.heights = PushHeights(0.03, 0.012, 0.055)
-    table.last_perception = SimpleNamespace(pose=np.array([0.45, 0.0, 0.0]), extent_m=(0.1, 0.08))
+    table.last_perception = SimpleNamespace(pose=np.array([0.45, 0.0, 0.0]), extent_m=(0.1, 0.08),
+                                            others=[])  # fmt: skip
     table.push(np.array([0.4, 0.0]), np.array([1.0, 0.0]), 0.0, 0.03)
     (command,) = sent
 

@@ -1,28 +1,43 @@
-"""`pushbot bench perception`: one 640x480 frame to mask and pose, vs a plain open3d pipeline."""
+"""`pushbot bench perception`: one 640x480 RGB-D frame to every object's masks and pose, vs a
+plain open3d pipeline."""
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from calibration.files import load_pose
-from calibration.perception import PerceptionConfig, perceive
+from calibration.perception import PerceptionConfig, perceive_objects
 from hardware.types import Intrinsics
 
-REAL = Path(__file__).resolve().parents[1] / "tests" / "data" / "real" / "tabletop_depth"
-#: The real frames' table region without the robot arms (table frame, m).
-REAL_WORKSPACE = (0.24, 0.62, -0.3, 0.3)
+DATA = Path(__file__).resolve().parents[2] / "tests" / "data" / "real"
+SETS = ("tabletop_depth", "clutter_primesense")
 
 
-def frames() -> tuple[str, list[np.ndarray], Intrinsics, np.ndarray, PerceptionConfig]:
-    """The real Primesense frames when the repository's test data is there, else a sim frame."""
-    if (REAL / "primesense.tf").exists():
-        depths = [np.load(REAL / f"depth_{i}.npy")[:, :, 0] for i in range(5)]
-        K = Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
-        T = load_pose(REAL / "primesense.tf")
-        return "real Primesense 640x480, 5 frames", depths, K, T, PerceptionConfig(REAL_WORKSPACE)
+@dataclass
+class BenchFrames:
+    name: str
+    depths: list[np.ndarray]
+    colours: list[np.ndarray | None]
+    K: Intrinsics
+    T: np.ndarray
+    config: PerceptionConfig
+
+
+def frames() -> BenchFrames:
+    """The 10 real Primesense RGB-D frames when the repository's test data is there, else one
+    simulated frame."""
+    if all((DATA / name / "primesense.tf").exists() for name in SETS):
+        from pushbot.eval.perception import TABLETOP_K, TABLETOP_WORKSPACE, load_frames
+
+        real = [f for name in SETS for f in load_frames(DATA / name)]
+        return BenchFrames(
+            f"real Primesense 640x480 RGB-D, {len(real)} frames ({', '.join(SETS)})",
+            [f.depth[:, :, 0] for f in real], [f.colour for f in real], TABLETOP_K,
+            real[0].T_world_camera, PerceptionConfig(TABLETOP_WORKSPACE),
+        )  # fmt: skip
     from sim_backend.config import SceneConfig, SimCameraConfig
     from sim_backend.sim_camera import SimDepthCamera
     from sim_backend.sim_scene import SimScene
@@ -36,7 +51,8 @@ def frames() -> tuple[str, list[np.ndarray], Intrinsics, np.ndarray, PerceptionC
         frame = camera.read()
     scene.close()
     workspace = PerceptionConfig((0.12, 0.72, -0.3, 0.3))
-    return "simulated 640x480 (no test data found)", [frame.depth], frame.intrinsics, T, workspace
+    return BenchFrames("simulated 640x480 RGB-D (no test data found)", [frame.depth],
+                       [frame.colour], frame.intrinsics, T, workspace)  # fmt: skip
 
 
 def _open3d_baseline(depth: np.ndarray, K: Intrinsics, T: np.ndarray, box: tuple) -> None:
@@ -63,21 +79,29 @@ def _time(fn, repeats: int) -> float:  # noqa: ANN001
 
 
 def run_bench(repeats: int = 50) -> dict:
-    name, depths, K, T, config = frames()
-    table = perceive(depths[0], K, T, config).T_world_table
-    per = max(1, repeats // len(depths))
-    ours = np.mean([_time(lambda d=d: perceive(d, K, T, config), per) for d in depths])
-    known = np.mean([_time(lambda d=d: perceive(d, K, T, config, table), per) for d in depths])
-    base = np.mean(
-        [_time(lambda d=d: _open3d_baseline(d, K, T, config.workspace), per) for d in depths]
-    )
+    """Median ms per frame: every object found, with colour and depth, with the table plane
+    fitted and given, and depth only; a plain open3d pipeline on the same frames."""
+    bench = frames()
+    K, T, config = bench.K, bench.T, bench.config
+    pairs = list(zip(bench.depths, bench.colours, strict=True))
+    table = perceive_objects(pairs[0][0], K, T, config).T_world_table
+    per = max(1, repeats // len(pairs))
+
+    def mean_ms(fn) -> float:  # noqa: ANN001
+        return float(np.mean([_time(lambda d=d, c=c: fn(d, c), per) for d, c in pairs]))
+
+    ours = mean_ms(lambda d, c: perceive_objects(d, K, T, config, colour=c))
+    known = mean_ms(lambda d, c: perceive_objects(d, K, T, config, table, colour=c))
+    depth_only = mean_ms(lambda d, c: perceive_objects(d, K, T, config))
+    base = mean_ms(lambda d, c: _open3d_baseline(d, K, T, config.workspace))
     return {
-        "frame": name,
+        "frame": bench.name,
         "resolution": [K.width, K.height],
-        "ms_per_frame": float(ours),
-        "ms_per_frame_plane_known": float(known),
-        "open3d_baseline_ms_per_frame": float(base),
-        "speedup_vs_open3d": float(base / ours),
+        "ms_per_frame": ours,
+        "ms_per_frame_plane_known": known,
+        "ms_per_frame_depth_only": depth_only,
+        "open3d_baseline_ms_per_frame": base,
+        "speedup_vs_open3d": base / ours,
         "target_ms": 30.0,
-        "repeats": per * len(depths),
+        "repeats": per * len(pairs),
     }

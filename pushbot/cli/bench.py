@@ -40,11 +40,12 @@ def register(groups: Subparsers) -> None:
 
     perception = cmds.add_parser(
         "perception",
-        help="time one 640x480 frame to mask and pose, vs a plain open3d pipeline",
+        help="time one 640x480 RGB-D frame to every object's masks and pose, vs plain open3d",
         formatter_class=Formatter,
-        description="Runs the perception pipeline on the real overhead depth frames shipped in "
-        "tests/data/real (or a simulated frame when absent) and, in the same process, a plain "
-        "open3d pipeline (create_from_depth_image, segment_plane, crop).",
+        description="Runs the perception pipeline on the 10 real overhead RGB-D frames shipped in "
+        "tests/data/real (or a simulated frame when absent): with colour and depth, with the "
+        "table plane given, and depth only; and, in the same process, a plain open3d pipeline "
+        "(create_from_depth_image, segment_plane, crop).",
         epilog="example:\n  pushbot bench perception --json",
     )
     perception.add_argument("--repeats", type=int, default=50)
@@ -137,6 +138,7 @@ def _perception(args: argparse.Namespace) -> int:
         return 0
     print(f"pushbot perception      {result['ms_per_frame']:.1f} ms/frame ({result['frame']})")
     print(f"  with the plane given  {result['ms_per_frame_plane_known']:.1f} ms/frame")
+    print(f"  depth only            {result['ms_per_frame_depth_only']:.1f} ms/frame")
     print(f"plain open3d pipeline   {result['open3d_baseline_ms_per_frame']:.1f} ms/frame")
     print(f"ratio                   {result['speedup_vs_open3d']:.2f}x")
     return 0

@@ -4,6 +4,7 @@ checks, and writing a report."""
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -109,3 +110,14 @@ def write_report(path: Path, text: str) -> None:
 
 def write_json(path: Path, document: Any) -> None:
     write_report(path, strict_json(document))
+
+
+def table_point(text: str) -> tuple[float, float]:
+    """argparse type: "X,Y" in metres."""
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: needs X,Y in metres, e.g. 0.4,-0.05") from None
+    if not all(math.isfinite(v) for v in (x, y)):
+        raise argparse.ArgumentTypeError(f"{text!r}: needs finite X,Y")
+    return (x, y)

@@ -55,14 +55,20 @@ def register(groups: Subparsers) -> None:
         help="calibration and mask accuracy on the real recordings",
         formatter_class=Formatter,
         description="Intrinsics from the 25 real chessboard images against OpenCV's reference "
-        "calibration of them, and image-space masks of the 5 real overhead depth frames against "
-        "the source's masks (IoU); both sets ship in tests/data/real.",
-        epilog="example:\n  pushbot evaluate perception --json",
+        "calibration of them, and image-space masks of the 10 real overhead RGB-D frames "
+        "against the source's masks (IoU): tuned on tabletop_depth, scored on "
+        "clutter_primesense (never tuned on), with colour and depth only, and leave-one-out "
+        "over all 10; the sets ship in tests/data/real.",
+        epilog="example:\n  pushbot evaluate perception --figure docs/perception-masks.png\n"
+        "  pushbot evaluate perception --json > benchmarks/perception-accuracy.json",
     )
     perception.add_argument(
         "--data", type=Path, help="the real recordings (default: tests/data/real)"
     )
     perception.add_argument("--json", action="store_true")
+    perception.add_argument("--figure", type=output_file, metavar="PNG",
+                            help="also draw every frame's masks against the source's (white: "
+                            "both, magenta: ours only, green: theirs only)")  # fmt: skip
     perception.set_defaults(run=_perception)
 
     tip = cmds.add_parser(
@@ -148,6 +154,10 @@ def _perception(args: argparse.Namespace) -> int:
     from pushbot.eval.perception import DEFAULT_DATA, evaluate_perception
 
     result = evaluate_perception(args.data or DEFAULT_DATA)
+    if args.figure:
+        from pushbot.eval.perception import mask_figure
+
+        mask_figure(args.data or DEFAULT_DATA, args.figure)
     if args.json:
         print(strict_json(result))
         return 0
@@ -155,9 +165,21 @@ def _perception(args: argparse.Namespace) -> int:
     errors = ", ".join(f"{k} {v:.3f}%" for k, v in intr["error_percent"].items())
     print(f"intrinsics ({intr['used']}/{intr['images']} images): RMS {intr['rms_px']:.3f} px; "
           f"vs reference: {errors} (target < 0.5%, RMS < 0.3 px)")  # fmt: skip
-    frames = ", ".join(f"{f['frame']}: {f['iou']:.3f}" for f in masks["frames"])
-    print(f"image-mask IoU: {frames}; mean {masks['mean_iou']:.3f} (target >= 0.85), min "
-          f"{masks['min_iou']:.3f} (target >= 0.7)")  # fmt: skip
+    print(f"image-mask IoU (the union of the objects found vs the source's masks). "
+          f"{masks['protocol']}")  # fmt: skip
+    targets = masks["targets"]["held_out"]
+    for mode in ("colour_and_depth", "depth_only"):
+        for split in ("tuned_on", "held_out"):
+            scored = masks[mode][split]
+            frames = ", ".join(f"{f['frame']}: {f['iou']:.3f} ({f['objects']} obj)"
+                               for f in scored["frames"])  # fmt: skip
+            aim = (f" (target mean >= {targets['mean_iou']}, min >= {targets['min_iou']})"
+                   if split == "held_out" and mode == "colour_and_depth" else "")  # fmt: skip
+            print(f"  {mode.replace('_', ' ')}, {split.replace('_', ' ')}: mean "
+                  f"{scored['mean_iou']:.3f}, min {scored['min_iou']:.3f}{aim}; {frames}")
+    loo = masks["leave_one_out"]
+    print(f"  leave-one-out over all {len(loo['frames'])} frames (colour parameters chosen on "
+          f"the other 9): mean {loo['mean_iou']:.3f}, min {loo['min_iou']:.3f}")
     return 0
 
 

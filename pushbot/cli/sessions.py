@@ -14,6 +14,7 @@ from pushbot.cli.common import (
     check_pushes,
     check_seed,
     output_file,
+    table_point,
     write_json,
 )
 
@@ -29,6 +30,7 @@ def register(groups: Subparsers) -> None:
         "DIR/recording.rrd. A killed or faulted session continues with --resume, losing no push "
         "and repeating none. Exit code 3: a device fault stopped it.",
         epilog="examples:\n  pushbot collect-priors --config configs/sim.yaml --out runs/session1\n"
+        "  pushbot collect-priors --config lab.yaml --out runs/session2 --pick 0.42,0.05\n"
         "  pushbot collect-priors --config configs/sim.yaml --out runs/session1 --resume",
     )
     collect.add_argument("--config", type=Path, required=True, help="rig YAML (configs/*.yaml)")
@@ -37,6 +39,9 @@ def register(groups: Subparsers) -> None:
     collect.add_argument("--resume", action="store_true", help="continue the session in --out")
     collect.add_argument("--seed", type=int, default=0, help="for the pushes' points and angles")
     collect.add_argument("--nominal-mount", action="store_true", help=NOMINAL_MOUNT_HELP)
+    collect.add_argument("--pick", type=table_point, metavar="X,Y",
+                         help="with several objects on the table: push the one at this "
+                         "table-frame point, m (a trial then tracks the same object)")  # fmt: skip
     collect.set_defaults(run=_collect)
 
     trial = groups.add_parser(
@@ -105,7 +110,7 @@ def _collect(args: argparse.Namespace) -> int:
     check_pushes(args.pushes)
     check_seed(args.seed)
     log, recording = collect_priors_job(args.config, args.out, args.pushes, args.resume, args.seed,
-                                        args.nominal_mount)  # fmt: skip
+                                        args.nominal_mount, args.pick)  # fmt: skip
     done, _ = log.pushes(PRIOR)
     interrupted = sum(bool(r.get("interrupted")) for r in done)
     print(f"{len(done)} prior pushes in {args.out} ({interrupted} interrupted)")

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from calibration.outline import mask_contour
-from pushbot.model.affordance import representative_actions
+from pushbot.model.affordance import PUSH_LENGTH_M, make_actions, representative_actions
 from pushbot.model.predictors import Predictor
 
 PlannerKind = Literal["proposed", "baseline"]
@@ -74,6 +74,13 @@ class AffordanceMap:
             R @ self.normals[index],
             float(self.angles[index]),
         )
+
+    def world_paths(self, pose: np.ndarray, length: float = PUSH_LENGTH_M) -> tuple[Any, Any]:
+        """Every action's pusher start and end (table frame) on the object at `pose`."""
+        R = rotation(float(pose[2]))
+        actions = make_actions(pose[:2] + self.contacts @ R.T, self.normals @ R.T, self.angles,
+                               length)  # fmt: skip
+        return actions.starts, actions.ends
 
 
 def build_map(
@@ -181,6 +188,7 @@ def choose(
     if phi is None:
         phi = costs(amap, pose, target, kind, config)
     top = np.argsort(phi)[: config.top_k]
+    top = top[np.isfinite(phi[top])] if np.isfinite(phi[top[0]]) else top  # left-out: inf
     sigma = np.linalg.norm(amap.std[top, :2], axis=1)
     logits = -sigma / max(float(sigma.mean()), 1e-12)
     p = np.exp(logits - logits.max())

@@ -6,9 +6,10 @@ from typing import Any
 
 import numpy as np
 
-from hardware.errors import InvalidInputError
+from hardware.errors import InvalidInputError, SeveralObjectsError
 from hardware.look import still_frame
 from hardware.types import PushCommand, ToolPose
+from pushbot.errors import PathBlockedError
 from pushbot.model.affordance import make_actions
 from pushbot.planning.trial import View
 from pushbot.rig.heights import PushHeights, push_heights
@@ -21,6 +22,11 @@ REACH_MARGIN_M = 0.03
 SEARCH_RADIUS_M = 0.15
 #: How much further from the object than the dataset's pusher path the tip descends (m).
 STANDOFF_M = 0.01
+#: A push is refused when the pusher tip, or the pushed object carried the push's length along
+#: it, would come this close to another object (m).
+OBSTACLE_MARGIN_M = 0.01
+#: Between looks the tracked object is the one within this distance of its last position (m).
+TRACK_TOLERANCE_M = 0.05
 
 
 class RigTable:
@@ -52,7 +58,38 @@ class RigTable:
         self.frame: str | None = None
         self.last_frame: Any = None  # the Frame and Perception of the latest look
         self.last_perception: Any = None
+        #: The table point (x, y) of the object the operator chose, until it is found.
+        self.chosen_xy: np.ndarray | None = None
+        #: Every object the latest look saw (a `TableObjects`), the pushed one among them.
+        self.candidates: Any = None
         self.last_xy = np.array(rig.pusher.home_pose.position[:2]) + self.mount[:2, 3]
+
+    def choose(self, xy: np.ndarray) -> None:
+        """Push the object at table point `xy` from the next look on (a new object: its θ is
+        tracked afresh)."""
+        from calibration.tracking import RotationTracker
+
+        self.chosen_xy = np.asarray(xy, dtype=float)[:2].copy()
+        self.tracker = RotationTracker()
+        self.last_xy = self.chosen_xy.copy()
+
+    @property
+    def others(self) -> list[Any]:
+        """The objects other than the pushed one, as the latest look saw them."""
+        return self.last_perception.others if self.last_perception is not None else []
+
+    def blocked(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """(N,) bool: which pushes (pusher start and end, table frame) would hit another object
+        seen at the latest look: the tip's path from where it descends (with its radius) or the
+        pushed object's hull carried the push's length along it, `OBSTACLE_MARGIN_M` apart."""
+        from pushbot.planning.obstacles import blocked_pushes
+
+        seen = self.last_perception
+        if seen is None or not seen.others:
+            return np.zeros(len(starts), bool)
+        tip = self.rig.config.pusher.tip_radius
+        return blocked_pushes(seen, seen.others, starts, ends, STANDOFF_M, tip,
+                              OBSTACLE_MARGIN_M)  # fmt: skip
 
     def reach_box(self, margin: float = REACH_MARGIN_M) -> tuple[Any, Any]:
         """((x0, y0), (x1, y1)): where the whole object stays in the camera's view from a look
@@ -83,6 +120,8 @@ class RigTable:
     def _search(self) -> View:
         try:
             return self._observe()
+        except SeveralObjectsError:
+            raise  # the operator must choose: searching elsewhere would not help
         except InvalidInputError:
             pass
         limits = self.rig.config.safety
@@ -103,24 +142,45 @@ class RigTable:
             self.last_xy = np.asarray(spot, dtype=float)  # the camera over this table point
             try:
                 return self._observe()
+            except SeveralObjectsError:
+                raise
             except InvalidInputError as exc:
                 last = exc
         raise InvalidInputError(f"could not find the object in the workspace ({last})")
 
     def _observe(self) -> View:
-        from calibration.perception import perceive
+        from calibration.perception import perceive_objects
 
         pusher, camera = self.rig.pusher, self.rig.config.camera
         pusher.move_to(self._look_pose(), pusher.travel_speed)
         frame = still_frame(self.rig.camera, pusher, camera.settle_s, camera.timeout_s).frame
-        result = perceive(frame.depth, frame.intrinsics, frame.T_base_camera, self.perception,
-                          self.T_world_table)  # fmt: skip
+        objects = perceive_objects(frame.depth, frame.intrinsics, frame.T_base_camera,
+                                   self.perception, self.T_world_table, frame.colour)  # fmt: skip
+        self.candidates = objects  # even when none can be chosen: the UI shows them
+        result = self._pick(objects)
+        self.chosen_xy = None  # found: from now on it is tracked
         self.T_world_table = result.T_world_table
         self.last_frame, self.last_perception = frame, result
         theta = self.tracker.update(result.mask_topdown, float(result.pose[2]))
         self.last_xy = result.pose[:2].copy()
         pose = np.array([result.pose[0], result.pose[1], theta])
         return View(result.mask_topdown, result.centre, pose)
+
+    def _pick(self, objects: Any) -> Any:
+        """The object to push among those seen: the one tracked so far (nearest its last
+        position), the one the operator chose, or the only one; several and no choice is
+        refused (`SeveralObjectsError`), naming them."""
+        if self.tracker.theta is not None:
+            return objects.choose(tuple(self.last_xy), tolerance=TRACK_TOLERANCE_M)
+        if self.chosen_xy is not None:
+            return objects.choose(tuple(self.chosen_xy))
+        try:
+            return objects.choose()
+        except SeveralObjectsError:
+            raise SeveralObjectsError(
+                f"{len(objects.objects)} objects on the table: {objects.listing()}; choose the "
+                "one to push (click it in the UI, or --pick X,Y)"
+            ) from None
 
     def push(self, contact: np.ndarray, normal: np.ndarray, angle: float, length: float) -> None:
         """One push, at the heights of the latest look's object."""
@@ -132,6 +192,10 @@ class RigTable:
         def base(xy: np.ndarray) -> np.ndarray:
             return (T @ np.array([xy[0], xy[1], 0.0, 1.0]))[:3]
 
+        if self.blocked(actions.starts, actions.ends)[0]:
+            raise PathBlockedError(
+                "the push would hit another object on the table; refused before moving"
+            )
         start, end = base(actions.starts[0]), base(actions.ends[0])
         # The tip comes down STANDOFF_M further back along the push than the dataset's 1 mm
         # (a few mm of perception or hand-eye error would put it on the object's top): the push

@@ -17,6 +17,7 @@ import numpy as np
 from calibration.outline import mask_contour
 from hardware.errors import InvalidInputError
 from hardware.topdown import METRES_PER_PIXEL
+from pushbot.errors import PathBlockedError
 from pushbot.model.affordance import make_actions
 from pushbot.model.catalogue import PLANNERS
 from pushbot.model.predictors import Predictor
@@ -89,19 +90,26 @@ class PlannedPrior:
 
 
 def plan_prior(
-    view: View, rng: np.random.Generator, keep_within: tuple[Any, Any] | None = None
+    view: View,
+    rng: np.random.Generator,
+    keep_within: tuple[Any, Any] | None = None,
+    blocked: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
 ) -> PlannedPrior:
     """A random prior push. With `keep_within` ((x0, y0), (x1, y1), table frame), a push whose
     direction would carry the object's far side out of that box is drawn again (up to 50
     times): inside the box the draw is the paper's, near its edge the pushes turn inward, so a
-    session does not push the object out of the camera's and the arm's reach."""
+    session does not push the object out of the camera's and the arm's reach. A push that
+    `blocked(starts, ends)` says would hit another object is drawn again too."""
     polygon = mask_contour(view.mask, METRES_PER_PIXEL, view.centre)
     radius = float(np.linalg.norm(polygon - view.pose[:2], axis=1).max()) if keep_within else 0.0
     for _ in range(50):
         contact, normal = perimeter_points(polygon, rng.uniform(0, 1, 1))
         angle = math.radians(rng.uniform(-60.0, 60.0))
         actions = make_actions(contact, normal, np.array([angle]), PUSH_LENGTH_M)
-        if keep_within is None or _keeps_within(view.pose[:2], actions, radius, keep_within):
+        if keep_within is not None and not _keeps_within(view.pose[:2], actions, radius,
+                                                         keep_within):  # fmt: skip
+            continue
+        if blocked is None or not blocked(actions.starts, actions.ends)[0]:
             break
     return PlannedPrior(contact[0], normal[0], angle, actions.starts[0], actions.ends[0])
 
@@ -250,8 +258,20 @@ class Trial:
         return costs(self.amap, self.pose, self.target, self.cost_kind, self.config)
 
     def plan(self) -> PlannedPush:
-        """The next push; its costs over the whole map stay in `last_costs` (for the UI)."""
+        """The next push; its costs over the whole map stay in `last_costs` (for the UI). A
+        table that knows of other objects (`blocked(starts, ends)`) has the pushes that would
+        hit them left out; none left is refused (`PathBlockedError`)."""
         self.last_costs = self.costs()
+        blocked = getattr(self.table, "blocked", None)
+        if blocked is not None:
+            starts, ends = self.amap.world_paths(self.pose)
+            hits = blocked(starts, ends)
+            if hits.all():
+                raise PathBlockedError(
+                    "every push of the map would hit another object on the table: move the "
+                    "objects apart"
+                )
+            self.last_costs = np.where(hits, np.inf, self.last_costs)
         index = choose(self.amap, self.pose, self.target, self.rng, self.cost_kind, self.config,
                        self.last_costs)  # fmt: skip
         contact, normal, angle = self.amap.world(index, self.pose)

@@ -17,7 +17,8 @@ import numpy as np
 from hardware.errors import InvalidInputError
 from hardware.files import current_umask, strict_json
 
-PERCEIVE_OUTPUTS = ("mask_topdown.png", "mask_image.png", "object.json", "overlay.png")
+PERCEIVE_OUTPUTS = ("mask_topdown.png", "mask_image.png", "object.json", "objects.json",
+                    "objects_topdown.png", "objects_image.png", "overlay.png")  # fmt: skip
 
 
 def perceive_files(
@@ -30,15 +31,20 @@ def perceive_files(
     workspace_box: Sequence[float] | None = None,
     min_height: float = 0.0025,
     previous: Path | None = None,
+    pick: Sequence[float] | None = None,
+    largest: bool = False,
 ) -> tuple[dict[str, Any], float]:
-    """Perceive the object in one frame and write mask_topdown.png, mask_image.png, object.json
-    (and overlay.png with a colour image) into `out`; the summary and the object's area (m²).
-    Intrinsics come from a calibration file or from `K` = (fx, fy, cx, cy)."""
+    """Perceive every object in one frame, choose one (the only one, the one at `pick`, or the
+    `largest`) and write into `out`: the chosen object's mask_topdown.png, mask_image.png and
+    object.json; every object's pose and outline in objects.json and their masks as label
+    images (objects_topdown.png, objects_image.png: pixel value = the object's number); and
+    overlay.png with a colour image, which is also used to find the objects. The summary and
+    the chosen object's area (m²). Intrinsics come from a calibration file or from `K`."""
     import cv2
 
     from calibration.files import load_intrinsics, load_pose
     from calibration.outline import object_outline
-    from calibration.perception import PerceptionConfig, perceive
+    from calibration.perception import PerceptionConfig, perceive_objects
     from calibration.tracking import RotationTracker
     from hardware.types import Intrinsics
 
@@ -73,7 +79,9 @@ def perceive_files(
                 f"but the depth is {width}x{height}"
             )
     config = PerceptionConfig(workspace=workspace, min_height=min_height)
-    result = perceive(depth, intrinsics, T_world_camera, config)
+    rgb = cv2.cvtColor(colour, cv2.COLOR_BGR2RGB) if colour is not None else None
+    table = perceive_objects(depth, intrinsics, T_world_camera, config, colour=rgb)
+    result = table.choose(tuple(pick) if pick is not None else None, largest)
     if previous is not None:
         tracker = RotationTracker()
         previous_mask, previous_theta = _load_previous(previous)
@@ -86,16 +94,52 @@ def perceive_files(
         "workspace_m": list(workspace),
         # the object's twin: `pushbot sim push --polygon object.json` and the like take it
         "outline": {"name": twin_name(out), "frame": "object", "vertices": outline.tolist()},
+        "object_number": result.index + 1,
+        "objects_found": len(table.objects),
+        "used_colour": table.used_colour,
     }
+    listing = objects_listing(table)
     outputs = {
         "mask_topdown.png": lambda p: cv2.imwrite(p, result.mask_topdown * 255),
         "mask_image.png": lambda p: cv2.imwrite(p, result.mask_image),
         "object.json": lambda p: Path(p).write_text(strict_json(summary)),
+        "objects.json": lambda p: Path(p).write_text(strict_json(listing)),
+        "objects_topdown.png": lambda p: cv2.imwrite(p, _labels(table, "mask_topdown")),
+        "objects_image.png": lambda p: cv2.imwrite(p, _labels(table, "mask_image")),
     }
     if colour is not None:
-        outputs["overlay.png"] = lambda p: cv2.imwrite(p, _overlay(colour, result.mask_image))
+        outputs["overlay.png"] = lambda p: cv2.imwrite(p, _overlay(colour, table, result))
     _write_all(out, outputs)
     return summary, result.area_m2
+
+
+def objects_listing(table: Any) -> dict[str, Any]:
+    """Every object of a frame: its number (its pixel value in the label images), pose, size,
+    height and outline in the table frame."""
+    from calibration.outline import mask_contour
+
+    objects = []
+    for number, found in enumerate(table.objects, start=1):
+        x, y, theta = (float(v) for v in found.pose)
+        outline = mask_contour(found.mask_topdown, found.metres_per_pixel, found.centre)
+        objects.append({
+            "number": number,
+            "pose": {"x_m": x, "y_m": y, "theta_deg": math.degrees(theta)},
+            "area_m2": found.area_m2,
+            "extent_m": {"length": found.extent_m[0], "width": found.extent_m[1]},
+            "height_m": found.height_m,
+            "outline_table_m": outline.tolist(),
+        })  # fmt: skip
+    return {"frame": "table", "used_colour": table.used_colour, "objects": objects}
+
+
+def _labels(table: Any, attribute: str) -> np.ndarray:
+    """One uint8 image of every object's mask, each painted with its number (1, 2, ...)."""
+    first = getattr(table.objects[0], attribute)
+    out = np.zeros(first.shape, np.uint8)
+    for number, found in enumerate(table.objects, start=1):
+        out[getattr(found, attribute) > 0] = min(number, 255)
+    return out
 
 
 def twin_name(out: Path) -> str:
@@ -155,13 +199,20 @@ def _load_previous(directory: Path) -> tuple[np.ndarray, float]:
     return (mask > 127).astype(np.uint8), math.radians(float(theta))
 
 
-def _overlay(colour: np.ndarray, mask: np.ndarray) -> np.ndarray:
+def _overlay(colour: np.ndarray, table: Any, chosen: Any) -> np.ndarray:
+    """The colour image (BGR) with every object's outline and number: the chosen one in
+    magenta, the others in cyan."""
     import cv2
 
     out = colour.copy()
-    contours, _ = cv2.findContours((mask > 0).astype(np.uint8), cv2.RETR_EXTERNAL,
-                                   cv2.CHAIN_APPROX_NONE)  # fmt: skip
-    cv2.drawContours(out, contours, -1, (255, 0, 255), 2)
+    for number, found in enumerate(table.objects, start=1):
+        mask = (found.mask_image > 0).astype(np.uint8)
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        ink = (255, 0, 255) if found is chosen else (255, 255, 0)
+        cv2.drawContours(out, contours, -1, ink, 2)
+        rows, cols = np.nonzero(mask)
+        cv2.putText(out, str(number), (int(cols.mean()) - 6, int(rows.mean()) + 6),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.7, ink, 2, cv2.LINE_AA)  # fmt: skip
     return out
 
 

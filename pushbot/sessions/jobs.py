@@ -11,7 +11,10 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from hardware.config import RigConfig
+from hardware.errors import SeveralObjectsError
 from pushbot.errors import ObjectUnfitError
 from pushbot.planning.rig_table import RigTable
 from pushbot.rig.build import build_rig, camera_mount, load_rig_config
@@ -45,11 +48,12 @@ def session_meta(config: RigConfig, nominal_mount: bool) -> dict[str, str]:
 @contextmanager
 def unmade_if_unfit(out: Path) -> Iterator[None]:
     """A new session directory whose object the pusher refuses at the first look (too flat or
-    too tall) is removed again: nothing was pushed, nothing is left half-made."""
+    too tall, or one of several and none chosen) is removed again: nothing was pushed, nothing
+    is left half-made."""
     new = not out.exists()
     try:
         yield
-    except ObjectUnfitError:
+    except (ObjectUnfitError, SeveralObjectsError):
         if new and out.is_dir():
             shutil.rmtree(out)
         raise
@@ -75,9 +79,10 @@ def recorded_rig(
 
 def collect_priors_job(
     config: Path, out: Path, pushes: int, resume: bool = False, seed: int = 0,
-    nominal_mount: bool = False,
+    nominal_mount: bool = False, pick: tuple[float, float] | None = None,
 ) -> tuple[SessionLog, Path]:  # fmt: skip
-    """A recorded prior-push session in `out` (resumed with `resume`); its log and recording."""
+    """A recorded prior-push session in `out` (resumed with `resume`) on the object at table
+    point `pick` (needed when several are on the table); its log and recording."""
     rig_config = load_rig_config(config)
     meta = session_meta(rig_config, nominal_mount)
     prepare_session(out, "priors", resume)  # refuse before the rig moves
@@ -90,6 +95,8 @@ def collect_priors_job(
             if log.records:
                 progress.start(len(log.pushes(PRIOR)[0]), int(log.meta["pushes"]))
 
+        if pick is not None:
+            table.choose(np.asarray(pick, dtype=float))
         log = collect_priors_session(table, out, pushes, resume, seed, [recorder, progress],
                                      meta, before=resumed)  # fmt: skip
     return log, recorder.path

@@ -287,6 +287,25 @@ class Operator:
         self.rig.pusher.clear_emergency_stop()
         self.say("emergency stop cleared")
 
+    def object_at(self, xy: np.ndarray) -> bool:
+        """Whether table point `xy` is on (within 3 cm of) an object the latest look saw."""
+        from calibration.perception import PICK_TOLERANCE_M
+
+        seen = self.table.candidates
+        if seen is None:
+            return False
+        return min(o.distance_to(tuple(xy)) for o in seen.objects) <= PICK_TOLERANCE_M
+
+    def choose_object(self, xy: np.ndarray) -> bool:
+        """Push the object at table point `xy` from now on (its θ tracked afresh) and look at
+        it; refused while a job runs (a session keeps the object it started with)."""
+        if self.busy:
+            self.say(f"busy ({self.state.value}): finish it before choosing another object")
+            return False
+        self.table.choose(np.asarray(xy, dtype=float))
+        self.say(f"object at ({float(xy[0]):.3f}, {float(xy[1]):.3f}) chosen: looking at it")
+        return self.look()
+
     def set_target(self, xy: np.ndarray) -> bool:
         """A new target (table frame), refused outside the workspace; a trial under way takes
         it between pushes (and records it)."""

@@ -19,7 +19,13 @@ from typing import Any
 import numpy as np
 
 from calibration.pointcloud import dense_points
-from hardware.errors import DeviceError, InvalidInputError, PushbotError, SafetyError
+from hardware.errors import (
+    DeviceError,
+    InvalidInputError,
+    PushbotError,
+    SafetyError,
+    SeveralObjectsError,
+)
 from pushbot.errors import ObjectUnfitError, SessionFault
 from pushbot.planning.planner import DEFAULT_CONFIG, PlannerConfig
 from pushbot.planning.rig_table import RigTable
@@ -112,8 +118,8 @@ def _first_look(
         log.save_view("reference", reference)
     try:
         first = look(table)
-    except ObjectUnfitError as exc:  # bad input, not a fault: nothing was pushed
-        raise ObjectUnfitError(f"{exc}; nothing was pushed") from None
+    except (ObjectUnfitError, SeveralObjectsError) as exc:  # bad input, not a fault
+        raise type(exc)(f"{exc}; nothing was pushed") from None
     except (DeviceError, InvalidInputError, SafetyError) as exc:
         try:
             table.rig.pusher.stop()
@@ -212,7 +218,7 @@ def collect_priors_session(
     current_path = None  # the latest look's file: the next push's before view
     while valid < pushes and should_continue():
         prior = plan_prior(current.view, np.random.default_rng([seed, index]),
-                           table.reach_box())  # fmt: skip
+                           table.reach_box(), table.blocked)  # fmt: skip
         started = _start(log, table, PRIOR, index, current, current_path, prior)
         try:
             table.push(prior.contact, prior.normal, prior.angle, PUSH_LENGTH_M)
@@ -375,6 +381,7 @@ def look_from_last(table: RigTable, view: View) -> Look:
         "mask_image": perception.mask_image, "mask_topdown": view.mask.astype(np.uint8),
         "pose": view.pose, "centre": np.asarray(view.centre),
         "T_base_camera": frame.T_base_camera, "T_world_table": perception.T_world_table,
+        "K": np.array([float(getattr(frame.intrinsics, k)) for k in ("fx", "fy", "cx", "cy")]),
         "points": points[ok].astype(np.float32), "point_colours": colour[ok],
         "tool_xyz": np.asarray(table.rig.pusher.tool_pose().position, dtype=float),
     })  # fmt: skip

@@ -1,0 +1,85 @@
+"""Several objects on the simulated rig's table: the operator chooses one, the rig tracks only
+it, and a push whose path would hit another object is refused before anything moves."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from support import write_sim_config
+
+from hardware.errors import SeveralObjectsError
+from pushbot.cli import main
+from pushbot.errors import PathBlockedError
+from pushbot.planning.rig_table import RigTable
+from pushbot.rig.build import build_rig
+
+MAIN_XY = (0.42, 0.0)  # rect_10x8: 10 cm along x, 8 cm along y
+OTHER_XY = (0.42, 0.095)  # a 7 cm disc 1.75 cm beyond the box's +y side
+
+
+@pytest.fixture
+def rig(tmp_path):
+    others = [{"shape": "circle_7", "pose": [*OTHER_XY, 0.0], "height": 0.02}]
+    config = write_sim_config(tmp_path / "clutter.yaml", others=others)
+    rig = build_rig(config)
+    with rig:
+        yield rig
+
+
+def test_two_objects_are_refused_until_one_is_chosen_then_it_alone_is_tracked(rig):
+    table = RigTable(rig)
+    with pytest.raises(SeveralObjectsError, match="2 objects on the table: #1 at") as caught:
+        table.observe()
+    assert "\n" not in str(caught.value) and "click the one to push" in str(caught.value)
+    assert rig.pusher._inner.push_count == 0
+
+    table.choose(np.array(MAIN_XY))
+    view = table.observe()
+    assert view.pose[:2] == pytest.approx(MAIN_XY, abs=0.006)
+    (other,) = table.others
+    assert other.pose[:2] == pytest.approx(OTHER_XY, abs=0.006)
+    # a push along +x clears the disc: the box moves, the disc does not
+    table.push(np.array([0.37, 0.0]), np.array([1.0, 0.0]), 0.0, 0.03)
+    after = table.observe()
+    assert after.pose[0] > view.pose[0] + 0.01
+    assert rig.scene.other_poses()[0][:2] == pytest.approx(OTHER_XY, abs=1e-3)
+    assert table.others[0].pose[:2] == pytest.approx(OTHER_XY, abs=0.006)
+
+
+def test_a_push_into_another_object_is_refused_before_it_moves(rig):
+    table = RigTable(rig)
+    table.choose(np.array(MAIN_XY))
+    table.observe()
+    tool_before = np.array(rig.pusher.tool_pose().position)
+    box_before = rig.scene.object_pose()
+    with pytest.raises(PathBlockedError, match="would hit another object"):
+        # from the box's -y side towards +y: the box would be carried into the disc
+        table.push(np.array([0.42, -0.04]), np.array([0.0, 1.0]), 0.0, 0.03)
+    assert rig.pusher._inner.push_count == 0
+    assert np.array(rig.pusher.tool_pose().position) == pytest.approx(tool_before, abs=1e-6)
+    assert rig.scene.object_pose() == pytest.approx(box_before, abs=1e-6)
+    # the map's pushes: those towards the disc are left out, the others remain
+    starts = np.array([[0.42, -0.052], [0.358, 0.0], [0.482, 0.0]])
+    ends = starts + np.array([[0.0, 0.03], [0.03, 0.0], [-0.03, 0.0]])
+    assert table.blocked(starts, ends).tolist() == [True, False, False]
+
+
+def test_collect_priors_refuses_two_objects_in_one_line_and_pushes_the_picked_one(
+    tmp_path, capsys
+):
+    others = [{"shape": "circle_7", "pose": [*OTHER_XY, 0.0], "height": 0.02}]
+    config = write_sim_config(tmp_path / "clutter.yaml", others=others)
+    out = tmp_path / "session"
+    args = ["collect-priors", "--config", str(config), "--out", str(out), "--pushes", "2"]
+    assert main(args) == 2
+    error = capsys.readouterr().err.strip()
+    assert "\n" not in error and "2 objects on the table" in error and "--pick" in error
+    assert not out.exists()  # nothing pushed, nothing left
+    assert main([*args, "--pick", f"{MAIN_XY[0]},{MAIN_XY[1]}"]) == 0
+    records = [json.loads(line) for line in (out / "pushes.jsonl").read_text().splitlines()]
+    seen = [r["after_pose"] for r in records if r.get("kind") == "prior" and "after_pose" in r]
+    assert len(seen) == 2
+    for pose in seen:  # the box was pushed and seen; the disc only ever an obstacle
+        assert np.linalg.norm(np.subtract(pose[:2], MAIN_XY)) < 0.06
