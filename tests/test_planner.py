@@ -262,3 +262,33 @@ def test_a_trial_with_the_physics_model_reaches_its_target_and_knows_the_pressur
     assert trial.success
     assert found["mu_contact"] > 0 and found["mu_contact_std"] >= 0
     assert 0.005 < found["limit_surface_c_m"] < 0.2 and len(found["pressure_centre_std_m"]) == 2
+
+
+def test_the_plan_leaves_out_pushes_the_table_says_are_blocked():
+    """A table that knows of other objects (`blocked`) has the pushes that would hit them left
+    out of the plan; with every push blocked the plan is refused."""
+    from pushbot.errors import PathBlockedError
+    from pushbot.model.predictors import load_predictor
+    from pushbot.planning.trial import Trial
+
+    shape = get_shape("rect_10x8")
+    props = draw_configurations(shape.vertices, shape.name, 0)[0]
+    table = SimTable(shape.vertices, props, np.array([0.0, 0.0, 0.0]))
+    rng = np.random.default_rng(3)
+    trial = Trial(table, load_predictor("physics"), collect_priors(table, rng),
+                  np.array([0.3, 0.0]), rng)  # fmt: skip
+    free = trial.plan()
+    # a neighbour on the target's side: every push that moves the object towards +x is blocked
+    table.blocked = lambda starts, ends: (ends - starts)[:, 0] > 0
+    starts, ends = trial.amap.world_paths(trial.pose)
+    towards = (ends - starts)[:, 0] > 0
+    for _ in range(5):
+        planned = trial.plan()
+        assert planned.end[0] - planned.start[0] <= 0
+        assert np.isinf(trial.last_costs[towards]).all()
+        assert np.isfinite(trial.last_costs[~towards]).all()
+    assert free.end[0] - free.start[0] > 0  # unblocked, it pushed towards the target
+    table.blocked = lambda starts, ends: np.ones(len(starts), bool)
+    with pytest.raises(PathBlockedError, match="every push of the map would hit another object"):
+        trial.plan()
+    table.close()
