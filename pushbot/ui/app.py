@@ -16,6 +16,7 @@ import viser
 from pushbot.planning.trial import PlannedPush, Trial
 from pushbot.sessions.observers import Look, Observer
 from pushbot.sessions.operator import Operator
+from pushbot.ui.camera import CameraView
 from pushbot.ui.panel import Panel
 from pushbot.ui.poller import Poller
 from pushbot.ui.scene import Scene
@@ -25,13 +26,15 @@ POLL_S = 0.25  # the live status's refresh period
 
 
 class WebUI(Observer):
-    """An `Operator`'s scene and panel on a viser server, told of its session, refreshed live."""
+    """An `Operator`'s scene, panel and camera image on a viser server, told of its session,
+    refreshed live."""
 
     def __init__(self, server: viser.ViserServer, operator: Operator, token: str) -> None:
         self.server, self.operator = server, operator
         self.gate = TokenGate(server, token)
         self.scene = Scene(server, operator.rig.config.safety)
         self.panel = Panel(server, operator, self.gate)
+        self.camera = CameraView(server, order=2.5)  # below the status, above the session
         self.scene.on_pick(self._set_target)
         uncertainty = self.panel.uncertainty
         uncertainty.on_update(lambda _: self.scene.show_uncertainty(bool(uncertainty.value)))
@@ -43,6 +46,7 @@ class WebUI(Observer):
             return
         if self.operator.set_target(xy):
             self.scene.place_target(xy)
+            self.camera.show_target(xy)
             self.on_message(f"target set to ({xy[0]:.3f}, {xy[1]:.3f}) m")
 
     def _refresh(self) -> None:
@@ -53,15 +57,18 @@ class WebUI(Observer):
     # ---- the session's observer -------------------------------------------------------------
     def on_look(self, step: int, look: Look) -> None:
         self.scene.show_look(look)
+        self.camera.show_look(look)
 
     def on_prior(self, record: dict[str, Any]) -> None:
         self.panel.show_progress(record["index"] + 1)
 
     def on_map(self, trial: Trial) -> None:
         self.scene.place_target(trial.target)
+        self.camera.show_target(trial.target)
 
     def on_plan(self, step: int, trial: Trial, planned: PlannedPush) -> None:
         self.scene.show_plan(trial, planned)
+        self.camera.show_push(planned.start, planned.end, trial.target)
 
     def on_push(self, record: dict[str, Any], trial: Trial | None) -> None:
         self.scene.add_push(record)
