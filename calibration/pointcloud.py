@@ -79,24 +79,30 @@ def dense_points(
     depth: np.ndarray, intrinsics: Intrinsics, T_frame_camera: np.ndarray, stride: int = 1
 ) -> np.ndarray:
     """(H, W, 3) points of every `stride`-th pixel in a frame; NaN where there is no depth."""
-    rays = _homogeneous_rays(intrinsics)[::stride, ::stride]
+    rx, ry = (plane[::stride, ::stride] for plane in _ray_planes(intrinsics))
     z = depth[::stride, ::stride]
     z = np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32)
     R = T_frame_camera[:3, :3].astype(np.float32)
-    points = rays @ R.T  # one small matrix product per pixel (BLAS)
-    points *= z[..., None]
-    points += T_frame_camera[:3, 3].astype(np.float32)
+    t = T_frame_camera[:3, 3].astype(np.float32)
+    points = np.empty((*z.shape, 3), np.float32)
+    for i in range(3):  # R @ (x/z, y/z, 1) * z + t, plane by plane (4x a batched matmul)
+        axis = rx * R[i, 0]
+        axis += ry * R[i, 1]
+        axis += R[i, 2]
+        axis *= z
+        axis += t[i]
+        points[..., i] = axis
     return points
 
 
 @lru_cache(maxsize=8)
-def _homogeneous_rays(intrinsics: Intrinsics) -> np.ndarray:
-    """(H, W, 3): (x/z, y/z, 1) of every pixel."""
+def _ray_planes(intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """x/z and y/z of every pixel, each a contiguous (H, W) array."""
     rays = ray_map(intrinsics)
-    out = np.ones((*rays.shape[:2], 3), np.float32)
-    out[..., :2] = rays
-    out.setflags(write=False)
-    return out
+    planes = (np.ascontiguousarray(rays[..., 0]), np.ascontiguousarray(rays[..., 1]))
+    for plane in planes:
+        plane.setflags(write=False)
+    return planes
 
 
 def fit_plane(

@@ -32,7 +32,7 @@ def test_two_objects_are_refused_until_one_is_chosen_then_it_alone_is_tracked(ri
     table = RigTable(rig)
     with pytest.raises(SeveralObjectsError, match="2 objects on the table: #1 at") as caught:
         table.observe()
-    assert "\n" not in str(caught.value) and "click the one to push" in str(caught.value)
+    assert "\n" not in str(caught.value) and "click it in the UI" in str(caught.value)
     assert rig.pusher._inner.push_count == 0
 
     table.choose(np.array(MAIN_XY))
@@ -83,3 +83,57 @@ def test_collect_priors_refuses_two_objects_in_one_line_and_pushes_the_picked_on
     assert len(seen) == 2
     for pose in seen:  # the box was pushed and seen; the disc only ever an obstacle
         assert np.linalg.norm(np.subtract(pose[:2], MAIN_XY)) < 0.06
+
+
+def colour_pixels(image: np.ndarray, rgb: tuple[int, int, int]) -> int:
+    return int((np.abs(image.astype(int) - rgb).sum(axis=-1) < 60).sum())
+
+
+def test_the_ui_shows_the_objects_and_a_click_on_one_chooses_it(rig, tmp_path):
+    from support import free_port, wait_for
+
+    from pushbot.sessions.operator import Operator
+    from pushbot.ui.app import WebUI
+    from pushbot.ui.camera import OTHERS_RGB, OUTLINE_RGB
+    from pushbot.ui.server import make_server, stop_server
+
+    server = make_server("127.0.0.1", free_port())
+    operator = Operator(rig, tmp_path / "serve", pushes=2)
+    ui = WebUI(server, operator, token="clutter-t0ken")
+    operator.observer.observers.append(ui)
+    try:
+        assert operator.look()
+        operator.wait(60)
+        assert isinstance(operator.error, SeveralObjectsError)  # none chosen yet: refused
+        wait_for(lambda: ui._candidates is not None, 10, "the objects drawn")
+        assert ui.scene.others.visible and near(ui.scene.others.points, MAIN_XY)
+        assert near(ui.scene.others.points, OTHER_XY)  # both drawn, to click
+        assert colour_pixels(ui.camera.image.image, OTHERS_RGB) > 100  # both, to click
+        ui._clicked(None, np.array(MAIN_XY))  # a page without the token: view only
+        assert table_untouched(operator) and "refused to choose the object" in ui.panel.lines[-1]
+        ui.gate._authorised.add(1)  # a page that connected with the token
+        ui._clicked(1, np.array(MAIN_XY))
+        operator.wait(60)
+        assert operator.error is None
+        assert operator.table.last_perception.pose[:2] == pytest.approx(MAIN_XY, abs=0.006)
+        wait_for(lambda: colour_pixels(ui.camera.image.image, OUTLINE_RGB) > 50, 10, "chosen")
+        assert colour_pixels(ui.camera.image.image, OTHERS_RGB) > 30  # the disc, an obstacle
+        wait_for(lambda: ui._candidates is operator.table.candidates, 10, "the new look drawn")
+        others = ui.scene.others.points  # the disc alone now
+        assert near(others, OTHER_XY) and not near(others, MAIN_XY, within=0.055)
+        ui._clicked(1, np.array([0.30, -0.15]))  # off every object: the target
+        assert operator.target == pytest.approx([0.30, -0.15])
+    finally:
+        ui.close()
+        operator.close()
+        stop_server(server)
+
+
+def near(segments: np.ndarray, xy: tuple[float, float], within: float = 0.065) -> bool:
+    """Whether some drawn outline segment lies within `within` of `xy`."""
+    middles = segments.mean(axis=1)[:, :2]
+    return bool((np.linalg.norm(middles - xy, axis=1) < within).any())
+
+
+def table_untouched(operator) -> bool:
+    return operator.table.chosen_xy is None and not operator.busy

@@ -129,7 +129,8 @@ def look_and_plan(served) -> tuple[Look, object]:
     if "planned" not in served:
         assert served["operator"].look()
         lines = ui.panel.lines
-        wait_for(lambda: ui.camera.updates >= 1, 30, "the look's image", lambda: str(lines))
+        wait_for(lambda: ui.camera.updates >= 1 and seen.looks, 30, "the look's image",
+                 lambda: str(lines))  # fmt: skip
         served["after_look"] = ui.camera.image.image
         served["planned"] = planned = trial.plan()
         ui.on_plan(0, trial, planned)

@@ -60,8 +60,10 @@ class RigTable:
         self.last_perception: Any = None
         #: The table point (x, y) of the object the operator chose, until it is found.
         self.chosen_xy: np.ndarray | None = None
-        #: Every object the latest look saw (a `TableObjects`), the pushed one among them.
+        #: Every object the latest look saw (a `TableObjects`, the pushed one among them) and
+        #: its frame.
         self.candidates: Any = None
+        self.candidates_frame: Any = None
         self.last_xy = np.array(rig.pusher.home_pose.position[:2]) + self.mount[:2, 3]
 
     def choose(self, xy: np.ndarray) -> None:
@@ -156,11 +158,16 @@ class RigTable:
         frame = still_frame(self.rig.camera, pusher, camera.settle_s, camera.timeout_s).frame
         objects = perceive_objects(frame.depth, frame.intrinsics, frame.T_base_camera,
                                    self.perception, self.T_world_table, frame.colour)  # fmt: skip
-        self.candidates = objects  # even when none can be chosen: the UI shows them
-        result = self._pick(objects)
+        try:
+            result = self._pick(objects)
+        except InvalidInputError:  # none to push here: the objects are shown all the same
+            self.candidates, self.candidates_frame = objects, frame
+            raise
         self.chosen_xy = None  # found: from now on it is tracked
         self.T_world_table = result.T_world_table
         self.last_frame, self.last_perception = frame, result
+        # after the pushed one, so that a watcher never sees these objects with an older one
+        self.candidates, self.candidates_frame = objects, frame
         theta = self.tracker.update(result.mask_topdown, float(result.pose[2]))
         self.last_xy = result.pose[:2].copy()
         pose = np.array([result.pose[0], result.pose[1], theta])

@@ -369,6 +369,14 @@ def trial_session(
     return log, trial
 
 
+def others_image(perception: Any) -> np.ndarray:
+    """(H, W) uint8 0/255: the image masks of the objects other than the pushed one."""
+    out = np.zeros_like(perception.mask_image)
+    for other in perception.others:
+        out |= other.mask_image
+    return out
+
+
 def look_from_last(table: RigTable, view: View) -> Look:
     """The look `table` just made, as `view`, with the frame's arrays."""
     frame, perception = table.last_frame, table.last_perception
@@ -378,7 +386,8 @@ def look_from_last(table: RigTable, view: View) -> Look:
     ok = np.isfinite(points).all(axis=1)
     return Look(view, {
         "colour": frame.colour, "depth": frame.depth.astype(np.float32),
-        "mask_image": perception.mask_image, "mask_topdown": view.mask.astype(np.uint8),
+        "mask_image": perception.mask_image, "others_image": others_image(perception),
+        "mask_topdown": view.mask.astype(np.uint8),
         "pose": view.pose, "centre": np.asarray(view.centre),
         "T_base_camera": frame.T_base_camera, "T_world_table": perception.T_world_table,
         "K": np.array([float(getattr(frame.intrinsics, k)) for k in ("fx", "fy", "cx", "cy")]),

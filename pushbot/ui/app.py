@@ -14,6 +14,7 @@ import numpy as np
 import viser
 
 from pushbot.planning.trial import PlannedPush, Trial
+from pushbot.sessions.display import outline
 from pushbot.sessions.observers import Look, Observer
 from pushbot.sessions.operator import Operator
 from pushbot.ui.camera import CameraView
@@ -35,7 +36,8 @@ class WebUI(Observer):
         self.scene = Scene(server, operator.rig.config.safety)
         self.panel = Panel(server, operator, self.gate)
         self.camera = CameraView(server, order=2.5)  # below the status, above the session
-        self.scene.on_pick(self._set_target)
+        self.scene.on_pick(self._set_target, self._clicked)
+        self._candidates: Any = None  # the table's objects last drawn
         uncertainty = self.panel.uncertainty
         uncertainty.on_update(lambda _: self.scene.show_uncertainty(bool(uncertainty.value)))
         self._poller = Poller(self._refresh, POLL_S, name="pushbot-ui-poll")
@@ -49,7 +51,42 @@ class WebUI(Observer):
             self.camera.show_target(xy)
             self.on_message(f"target set to ({xy[0]:.3f}, {xy[1]:.3f}) m")
 
+    def _clicked(self, client_id: int | None, xy: np.ndarray) -> None:
+        """A click on an object the last look saw chooses it (when no job runs); elsewhere it
+        sets the target."""
+        operator = self.operator
+        if operator.object_at(xy) and not operator.busy:
+            if self.panel.permits(client_id, "choose the object"):
+                operator.choose_object(xy)
+            return
+        self._set_target(client_id, xy)
+
+    def _show_candidates(self) -> None:
+        """The objects of the latest look other than the pushed one (all of them when none
+        could be chosen: the camera image then shows them to click)."""
+        table = self.operator.table
+        seen = table.candidates
+        if seen is None or seen is self._candidates:
+            return
+        chosen = table.last_perception
+        others = [o for o in seen.objects if o is not chosen]
+        z = self.scene.table_z
+        self.scene.show_others([outline(o.mask_topdown, o.centre, z) for o in others])
+        if len(others) == len(seen.objects):  # refused: none chosen
+            frame = table.candidates_frame
+            union = np.zeros(frame.depth.shape, np.uint8)
+            for o in others:
+                union |= o.mask_image
+            k = frame.intrinsics
+            self.camera.show_candidates({
+                "colour": frame.colour, "others_image": union, "K": np.array([k.fx, k.fy,
+                k.cx, k.cy]), "T_base_camera": frame.T_base_camera,
+                "T_world_table": seen.T_world_table,
+            })  # fmt: skip
+        self._candidates = seen  # drawn
+
     def _refresh(self) -> None:
+        self._show_candidates()
         pose = self.operator.rig.pusher.tool_pose()
         self.panel.refresh(pose)
         self.scene.tool.position = tuple(round(float(v), 4) for v in pose.position)

@@ -24,6 +24,7 @@ from pushbot.sessions.observers import Look
 MAX_WIDTH = 640
 JPEG_QUALITY = 80
 OUTLINE_RGB = (255, 0, 255)
+OTHERS_RGB = (0, 200, 255)  # the objects not pushed
 PUSH_RGB = (255, 0, 0)
 TARGET_RGB = (230, 30, 30)
 HALO_RGB = (0, 0, 0)  # under the arrow and the target, so they read on any background
@@ -58,9 +59,11 @@ def camera_overlay(
     push: tuple[XY, XY] | None = None,
     target: XY | None = None,
     max_width: int | None = MAX_WIDTH,
+    others: np.ndarray | None = None,
 ) -> np.ndarray:
     """The colour image (H, W, 3 uint8 RGB), downscaled to at most `max_width`, with the mask's
-    outline, the push (start, end) as an arrow and the target drawn over it (RGB out). Without
+    outline, the other objects' (`others`, their masks together) in cyan, the push (start, end)
+    as an arrow and the target drawn over it (RGB out). Without
     `K` or the poses only the outline is drawn; what projects behind the camera is left out."""
     import cv2
 
@@ -73,11 +76,12 @@ def camera_overlay(
     else:
         out = colour.copy()
     thick = max(2, round(3 * out.shape[1] / MAX_WIDTH))
-    if mask is not None and np.any(mask):
-        contours, _ = cv2.findContours((np.asarray(mask) > 0).astype(np.uint8),
-                                       cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)  # fmt: skip
-        scaled = [np.round((c + 0.5) * scale - 0.5).astype(np.int32) for c in contours]
-        cv2.drawContours(out, scaled, -1, OUTLINE_RGB, thick, cv2.LINE_AA)
+    for layer, rgb in ((others, OTHERS_RGB), (mask, OUTLINE_RGB)):
+        if layer is not None and np.any(layer):
+            contours, _ = cv2.findContours((np.asarray(layer) > 0).astype(np.uint8),
+                                           cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)  # fmt: skip
+            scaled = [np.round((c + 0.5) * scale - 0.5).astype(np.int32) for c in contours]
+            cv2.drawContours(out, scaled, -1, rgb, thick, cv2.LINE_AA)
     if K is None or T_base_camera is None or T_world_table is None:
         return out
     k = np.asarray(K, dtype=float).ravel()[:4]
@@ -157,6 +161,13 @@ class CameraView:
             self._redraw()
             self._place_frustum(a)
 
+    def show_candidates(self, arrays: dict[str, Any]) -> None:
+        """A look that found several objects and none chosen: every object in cyan, to click."""
+        with self._lock:
+            self._arrays, self._push = arrays, None
+            self._redraw()
+            self._place_frustum(arrays)
+
     def show_push(self, start: XY, end: XY, target: XY | None) -> None:
         """The next push (and the target it heads for) over the latest look's image."""
         with self._lock:
@@ -176,7 +187,8 @@ class CameraView:
             return
         picture = camera_overlay(a["colour"], a.get("mask_image"), a.get("K"),
                                  a.get("T_base_camera"), a.get("T_world_table"),
-                                 self._push, self._target)  # fmt: skip
+                                 self._push, self._target,
+                                 others=a.get("others_image"))  # fmt: skip
         self.image.image = picture
         if self.frustum.visible:
             self.frustum.image = picture

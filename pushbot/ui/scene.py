@@ -16,6 +16,7 @@ from pushbot.sessions.observers import Look
 TARGET_LIFT_M = 0.004  # heights above the table, so nothing flickers into its surface
 NEXT_LIFT_M = 0.006
 HISTORY_LIFT_M = 0.008
+OTHERS_RGB = (0, 200, 255)  # the objects not pushed, as in the camera image
 
 
 class Scene:
@@ -50,6 +51,11 @@ class Scene:
         self.outline: viser.LineSegmentsHandle = scene.add_line_segments(
             "/object/outline", np.zeros((1, 2, 3)), colors=(255, 140, 0), thickness=0.004
         )
+        #: The other objects on the table (obstacles; with none chosen, the ones to click).
+        self.others: viser.LineSegmentsHandle = scene.add_line_segments(
+            "/others/outlines", np.zeros((1, 2, 3)), colors=OTHERS_RGB, thickness=0.003,
+            visible=False,
+        )  # fmt: skip
         self.object_frame: viser.FrameHandle = scene.add_frame(
             "/object/pose", axes_length=0.05, axes_radius=0.003
         )
@@ -94,8 +100,14 @@ class Scene:
         self.uncertainty = False  # the heatmap shows cost (False) or uncertainty (True)
         self._scene = scene
 
-    def on_pick(self, pick: Callable[[int, np.ndarray], None]) -> None:
-        """Call `pick(client_id, xy)` when a tab drops the target or clicks the table."""
+    def on_pick(
+        self,
+        pick: Callable[[int, np.ndarray], None],
+        click: Callable[[int, np.ndarray], None] | None = None,
+    ) -> None:
+        """Call `pick(client_id, xy)` when a tab drops the target, and `click(client_id, xy)`
+        (default: `pick`) when it clicks the table."""
+        clicked = click or pick
 
         @self.target.on_update
         def _(event: viser.TransformControlsEvent) -> None:
@@ -109,7 +121,14 @@ class Scene:
             if abs(d[2]) < 1e-9:
                 return
             hit = o + d * ((self.table_z - o[2]) / d[2])  # where the ray meets the table
-            pick(event.client_id, hit[:2])
+            clicked(event.client_id, hit[:2])
+
+    def show_others(self, rings: list[np.ndarray]) -> None:
+        """The other objects' outlines ((N+1, 3) closed rings); none hides them."""
+        if rings:
+            self.others.points = np.concatenate([np.stack([r[:-1], r[1:]], axis=1)
+                                                 for r in rings])  # fmt: skip
+        self.others.visible = bool(rings)
 
     def place_target(self, xy: np.ndarray | tuple[float, float] | None) -> None:
         """The target marker at xy (hidden for None)."""
