@@ -12,8 +12,9 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
-from calibration.pointcloud import check_depth, dense_points, fit_plane, table_frame
+from calibration.pointcloud import check_depth, dense_planes, dense_points, fit_plane, table_frame
 from calibration.segmentation import (
     MIN_SEED_PX,
     TableColour,
@@ -186,8 +187,7 @@ def perceive_objects(
     inlier_fraction = float("nan")
     if T_world_table is None:
         T_world_table, inlier_fraction = _fit_table(depth, intrinsics, T_world_camera, config)
-    points = dense_points(depth, intrinsics, np.linalg.inv(T_world_table) @ T_world_camera)
-    x, y, z = points[..., 0], points[..., 1], points[..., 2]
+    x, y, z = dense_planes(depth, intrinsics, np.linalg.inv(T_world_table) @ T_world_camera)
     x0, x1, y0, y1 = config.workspace
     params = config
     with np.errstate(invalid="ignore"):
@@ -207,15 +207,19 @@ def perceive_objects(
     pixels, _ = object_pixels(z[region], in_view, crop, model, params)
     min_pixels = _image_min_pixels(depth[region], pixels, intrinsics, config.min_area)
     crop_labels = split_instances(pixels, z[region], crop, params, min_pixels)
-    flat = points.reshape(-1, 3)
-    cells = np.full(len(flat), -1, np.int64)
+    cells = np.full(depth.size, -1, np.int64)
     inside = np.flatnonzero(in_box)
-    cells[inside] = _flat_cells(flat[inside, :2], config)
-    frame = _FramePoints(flat, cells, _counts(cells, config), region, depth.shape, config,
+    cells[inside] = _flat_cells(x.ravel()[inside], y.ravel()[inside], config)
+    frame = _FramePoints(z.ravel(), cells, _counts(cells, config), region, depth.shape, config,
                          T_world_table)  # fmt: skip
     objects: list[Perception] = []
-    for label in range(1, int(crop_labels.max()) + 1):
-        found = _one_object(crop_labels == label, frame)
+    r0, c0 = region[0].start, region[1].start
+    for label, box in enumerate(ndimage.find_objects(crop_labels), start=1):
+        if box is None:
+            continue
+        where = (slice(r0 + box[0].start, r0 + box[0].stop),
+                 slice(c0 + box[1].start, c0 + box[1].stop))  # fmt: skip
+        found = _one_object(crop_labels[box] == label, where, frame)
         if found is not None:
             found.stats["plane_inlier_fraction"] = inlier_fraction
             objects.append(found)
@@ -336,10 +340,10 @@ def _image_min_pixels(depth: np.ndarray, pixels: np.ndarray, intrinsics: Intrins
 
 @dataclass(frozen=True)
 class _FramePoints:
-    """One frame's table-frame points and their top-down cells (-1: outside the workspace),
+    """One frame's heights above the table and top-down cells (-1: outside the workspace),
     the points seen per cell, and the image rectangle the objects were looked for in."""
 
-    points: np.ndarray  # (H * W, 3)
+    heights: np.ndarray  # (H * W,) above the table
     cells: np.ndarray  # (H * W,)
     seen: np.ndarray  # (size, size)
     region: tuple[slice, slice]
@@ -347,28 +351,38 @@ class _FramePoints:
     config: PerceptionConfig
     T_world_table: np.ndarray
 
-    def pixel_index(self, crop_mask: np.ndarray) -> np.ndarray:
-        """The flat image indices of a mask over `region`."""
-        rows, cols = np.nonzero(crop_mask)
-        return (rows + self.region[0].start) * self.shape[1] + cols + self.region[1].start
+    def pixel_index(self, mask: np.ndarray, where: tuple[slice, slice]) -> np.ndarray:
+        """The flat image indices of a mask over the image rectangle `where`."""
+        rows, cols = np.nonzero(mask)
+        return (rows + where[0].start) * self.shape[1] + cols + where[1].start
 
 
-def _one_object(crop_mask: np.ndarray, frame: _FramePoints) -> Perception | None:
-    """One instance's masks and pose from its image pixels (a mask over the frame's region);
-    None for a speck."""
+def _one_object(
+    pixels: np.ndarray, where: tuple[slice, slice], frame: _FramePoints
+) -> Perception | None:
+    """One instance's masks and pose from its image pixels (`pixels` over the image rectangle
+    `where`); None for a speck."""
     config = frame.config
-    index = frame.pixel_index(crop_mask)
+    index = frame.pixel_index(pixels, where)
     index = index[frame.cells[index] >= 0]
     if len(index) == 0:
         return None
-    mask = _clean(_rasterise(frame.cells[index], frame.seen, config), config)
-    if mask is None:
+    cells = frame.cells[index]
+    raw = _rasterise(cells, frame.seen, config)
+    # clean in the object's own box of the grid (3 cells wider): a tenth of the work
+    rows, cols = cells // config.size, cells % config.size
+    box = (slice(max(int(rows.min()) - 3, 0), int(rows.max()) + 4),
+           slice(max(int(cols.min()) - 3, 0), int(cols.max()) + 4))  # fmt: skip
+    cleaned = _clean(np.ascontiguousarray(raw[box]), config)
+    if cleaned is None:
         return None
+    mask = np.zeros_like(raw)
+    mask[box] = cleaned
     pose, extent = mask_pose(mask, config.metres_per_pixel, config.centre)
-    z = frame.points[index, 2]
+    z = frame.heights[index]
     above = z > config.min_height
     mask_image = np.zeros(frame.shape, np.uint8)
-    mask_image[frame.region] = crop_mask * np.uint8(255)
+    mask_image[where] = pixels * np.uint8(255)
     return Perception(
         mask_topdown=mask,
         mask_image=mask_image,
@@ -407,7 +421,7 @@ def _join_parts(objects: list[Perception], frame: _FramePoints) -> list[Percepti
             kept.append(piece)
             continue
         joined = (kept[host].mask_image | piece.mask_image)[frame.region] > 0
-        kept[host] = _one_object(joined, frame)
+        kept[host] = _one_object(joined, frame.region, frame)
     return kept
 
 
@@ -430,20 +444,14 @@ def _check_table(normal: np.ndarray, offset: float, T_world_camera: np.ndarray) 
         )
 
 
-def _cells(xy: np.ndarray, config: PerceptionConfig) -> np.ndarray:
-    """(row, col) of the mask cell containing each table point (may lie outside the mask)."""
+def _flat_cells(x: np.ndarray, y: np.ndarray, config: PerceptionConfig) -> np.ndarray:
+    """row * size + col of each point's (x, y) mask cell; -1 outside the mask."""
     cx, cy = config.centre
-    half = config.size / 2.0
-    col = np.floor((xy[:, 0] - cx) / config.metres_per_pixel + half).astype(np.int64)
-    row = np.floor(-(xy[:, 1] - cy) / config.metres_per_pixel + half).astype(np.int64)
-    return np.stack([row, col], axis=1)
-
-
-def _flat_cells(xy: np.ndarray, config: PerceptionConfig) -> np.ndarray:
-    """row * size + col of each point's mask cell; -1 outside the mask."""
-    cells = _cells(xy, config)
-    ok = ((cells >= 0) & (cells < config.size)).all(axis=1)
-    return np.where(ok, cells[:, 0] * config.size + cells[:, 1], -1)
+    half, scale = config.size / 2.0, 1.0 / config.metres_per_pixel
+    col = np.floor((x - np.float32(cx)) * np.float32(scale) + np.float32(half)).astype(np.int64)
+    row = np.floor((np.float32(cy) - y) * np.float32(scale) + np.float32(half)).astype(np.int64)
+    ok = (col >= 0) & (col < config.size) & (row >= 0) & (row < config.size)
+    return np.where(ok, row * config.size + col, -1)
 
 
 def _counts(flat: np.ndarray, config: PerceptionConfig) -> np.ndarray:

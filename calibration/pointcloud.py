@@ -67,7 +67,7 @@ def check_depth(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
         raise InvalidInputError(
             f"the depth frame is empty: {valid.mean() * 100:.1f}% of its pixels are finite and > 0"
         )
-    median = float(np.median(depth[valid]))
+    median = float(np.median(depth[::4, ::4][valid[::4, ::4]]))  # a sample is enough
     if median > 20.0:
         raise InvalidInputError(
             f"depth values look like millimetres (median {median:.0f}); give metres"
@@ -79,20 +79,28 @@ def dense_points(
     depth: np.ndarray, intrinsics: Intrinsics, T_frame_camera: np.ndarray, stride: int = 1
 ) -> np.ndarray:
     """(H, W, 3) points of every `stride`-th pixel in a frame; NaN where there is no depth."""
+    return np.stack(dense_planes(depth, intrinsics, T_frame_camera, stride), axis=-1)
+
+
+def dense_planes(
+    depth: np.ndarray, intrinsics: Intrinsics, T_frame_camera: np.ndarray, stride: int = 1
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The x, y and z of every `stride`-th pixel's point in a frame, each a contiguous (H, W)
+    float32 array; NaN where there is no depth."""
     rx, ry = (plane[::stride, ::stride] for plane in _ray_planes(intrinsics))
     z = depth[::stride, ::stride]
     z = np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32)
     R = T_frame_camera[:3, :3].astype(np.float32)
     t = T_frame_camera[:3, 3].astype(np.float32)
-    points = np.empty((*z.shape, 3), np.float32)
+    planes = []
     for i in range(3):  # R @ (x/z, y/z, 1) * z + t, plane by plane (4x a batched matmul)
         axis = rx * R[i, 0]
         axis += ry * R[i, 1]
         axis += R[i, 2]
         axis *= z
         axis += t[i]
-        points[..., i] = axis
-    return points
+        planes.append(axis)
+    return planes[0], planes[1], planes[2]
 
 
 @lru_cache(maxsize=8)
