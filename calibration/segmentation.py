@@ -119,7 +119,7 @@ def object_pixels(
         size = 2 * params.colour_grow_px + 1
         disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
         near = cv2.dilate(seed.astype(np.uint8), disc) > 0
-        weak = in_box & ~table_like & ~wall & off_table & near
+        weak = in_box & ~table_like & ~wall & off_table & (near | ~valid)
         weak &= ~valid | ((z > -params.plane_distance) & (z < params.max_height))
         candidate = seed | weak
     else:

@@ -322,3 +322,27 @@ def test_the_simulated_rigs_own_frames_give_the_objects_pose():
     assert np.linalg.norm(result.pose[:2] - truth[:2]) < 0.003  # rect_10x8: centroid = origin
     assert abs(math.remainder(result.pose[2] - truth[2], math.pi)) < math.radians(2)
     assert result.extent_m == pytest.approx((0.10, 0.08), abs=0.006)
+
+
+def test_colour_keeps_holes_of_table_and_pixels_without_depth_and_leaves_shadows_out():
+    """A ring-shaped red object on a green table: the table seen through its hole stays a hole
+    with colour (filled without it), its edge without depth returns is kept, and a shadow beside
+    it (the table's hue, darker) is not part of it."""
+    rng = np.random.default_rng(0)
+    depth, T = flat_scene([(200, 260, 300, 360)])
+    depth += rng.normal(0, 0.0005, depth.shape).astype(np.float32)
+    hole, strip, shadow = (slice(220, 240), slice(320, 340)), (slice(200, 260), slice(300, 304)), (
+        slice(200, 260), slice(362, 392))
+    depth[hole] = 0.5  # the table, seen through the ring
+    depth[strip] = 0.0  # no return at the object's edge
+    colour = np.empty((480, 640, 3), np.uint8)
+    colour[:] = (120, 220, 40)
+    colour[200:260, 300:360] = (200, 40, 40)
+    colour[hole] = (120, 220, 40)
+    colour[shadow] = (60, 110, 20)
+    colour = np.clip(colour + rng.normal(0, 3, colour.shape), 0, 255).astype(np.uint8)
+    config = PerceptionConfig((-0.25, 0.25, -0.2, 0.2))
+    seen = perceive(depth, K, T, config, colour=colour).mask_image > 0
+    assert seen[hole].mean() < 0.1 and seen[strip].mean() > 0.8 and seen[shadow].mean() < 0.02
+    depth_only = perceive(depth, K, T, config).mask_image > 0
+    assert depth_only[hole].mean() > 0.9  # without colour a hole cannot be told from a gap
