@@ -18,11 +18,12 @@ from calibration.pointcloud import check_depth, dense_planes, dense_points, fit_
 from calibration.segmentation import (
     MIN_SEED_PX,
     TableColour,
+    fill_holes,
     object_pixels,
     object_region,
     split_instances,
 )
-from hardware.errors import InvalidInputError, SeveralObjectsError
+from hardware.errors import InvalidInputError, NoObjectThereError, SeveralObjectsError
 from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL, pixel_to_world
 from hardware.types import Intrinsics
 
@@ -189,7 +190,6 @@ def perceive_objects(
         T_world_table, inlier_fraction = _fit_table(depth, intrinsics, T_world_camera, config)
     x, y, z = dense_planes(depth, intrinsics, np.linalg.inv(T_world_table) @ T_world_camera)
     x0, x1, y0, y1 = config.workspace
-    params = config
     with np.errstate(invalid="ignore"):
         in_box = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z < config.max_height)
         high = in_box & (z > config.min_height)
@@ -204,9 +204,9 @@ def perceive_objects(
     near_box = cv2.dilate(box.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
     in_view = box | (near_box & ~np.isfinite(z[region]))
     crop = colour[region] if colour is not None else None
-    pixels, _ = object_pixels(z[region], in_view, crop, model, params)
+    pixels = object_pixels(z[region], in_view, crop, model, config)
     min_pixels = _image_min_pixels(depth[region], pixels, intrinsics, config.min_area)
-    crop_labels = split_instances(pixels, z[region], crop, params, min_pixels)
+    crop_labels = split_instances(pixels, z[region], crop, config, min_pixels)
     cells = np.full(depth.size, -1, np.int64)
     inside = np.flatnonzero(in_box)
     cells[inside] = _flat_cells(x.ravel()[inside], y.ravel()[inside], config)
@@ -256,6 +256,8 @@ class TableObjects:
     objects: list[Perception]
     T_world_table: np.ndarray
     used_colour: bool
+    #: The one `choose` chose, once it has.
+    chosen: Perception | None = None
 
     def choose(
         self,
@@ -264,13 +266,14 @@ class TableObjects:
         tolerance: float = PICK_TOLERANCE_M,
     ) -> Perception:
         """The object at `pick` (table frame, within `tolerance`), the largest, or the only one
-        wholly in view; checked whole. The others are kept with it (`others`)."""
+        wholly in view; checked whole (none wholly in view is refused as cut off, not as a
+        choice to make). The others are kept with it (`others`)."""
         whole = [o for o in self.objects if o.is_whole()]
         if pick is not None:
             chosen = self.at(pick, tolerance)
         elif largest:
             chosen = (whole or self.objects)[0]
-        elif len(whole) == 1 or len(self.objects) == 1:
+        elif len(whole) <= 1:  # none whole: the largest's cut is refused (look elsewhere)
             chosen = (whole or self.objects)[0]
         else:
             raise SeveralObjectsError(
@@ -279,6 +282,7 @@ class TableObjects:
             )
         chosen.check_whole()
         chosen.others = [o for o in self.objects if o is not chosen]
+        self.chosen = chosen
         return chosen
 
     def at(self, xy: tuple[float, float], tolerance: float = PICK_TOLERANCE_M) -> Perception:
@@ -286,7 +290,7 @@ class TableObjects:
         distances = [o.distance_to(xy) for o in self.objects]
         best = int(np.argmin(distances))
         if distances[best] > tolerance:
-            raise InvalidInputError(
+            raise NoObjectThereError(
                 f"no object at ({xy[0]:.3f}, {xy[1]:.3f}) m (nearest {distances[best] * 100:.1f}"
                 f" cm away); the objects: {self.listing()}"
             )
@@ -298,12 +302,17 @@ class TableObjects:
             for i, o in enumerate(self.objects)
         )
 
-    def union_image(self) -> np.ndarray:
-        """(H, W) uint8 0/255: every object's image mask together."""
-        out = np.zeros_like(self.objects[0].mask_image)
-        for o in self.objects:
-            out |= o.mask_image
-        return out
+    def union_image(self, objects: list[Perception] | None = None) -> np.ndarray:
+        """(H, W) uint8 0/255: the image masks of `objects` (default: every one) together."""
+        return union_image(self.objects if objects is None else objects, self.objects[0])
+
+
+def union_image(objects: list[Perception], like: Perception) -> np.ndarray:
+    """(H, W) uint8 0/255: the objects' image masks together (of `like`'s size)."""
+    out = np.zeros_like(like.mask_image)
+    for o in objects:
+        out |= o.mask_image
+    return out
 
 
 def _nothing_there(config: PerceptionConfig) -> InvalidInputError:
@@ -334,7 +343,9 @@ def _fit_table(
 def _image_min_pixels(depth: np.ndarray, pixels: np.ndarray, intrinsics: Intrinsics,
                       area: float) -> int:
     """About how many image pixels `area` (m²) covers at the objects' distance."""
-    distance = float(np.median(depth[pixels])) if pixels.any() else 1.0
+    returns = depth[pixels]
+    returns = returns[np.isfinite(returns) & (returns > 0)]  # no-return pixels are kept too
+    distance = float(np.median(returns)) if len(returns) else 1.0
     return max(4, int(area / (distance / intrinsics.fx) / (distance / intrinsics.fy)))
 
 
@@ -421,7 +432,10 @@ def _join_parts(objects: list[Perception], frame: _FramePoints) -> list[Percepti
             kept.append(piece)
             continue
         joined = (kept[host].mask_image | piece.mask_image)[frame.region] > 0
-        kept[host] = _one_object(joined, frame.region, frame)
+        whole = _one_object(joined, frame.region, frame)
+        if whole is not None:
+            whole.stats = {**kept[host].stats, **whole.stats}
+            kept[host] = whole
     return kept
 
 
@@ -479,15 +493,7 @@ def _clean(raw: np.ndarray, config: PerceptionConfig) -> np.ndarray | None:
         return None
     body = np.isin(labels, blobs).astype(np.uint8)
     body = cv2.morphologyEx(body, cv2.MORPH_CLOSE, kernel)
-    return _fill_holes(body)
-
-
-def _fill_holes(mask: np.ndarray) -> np.ndarray:
-    """Set every background pixel not connected to the border."""
-    padded = np.pad(mask, 1)
-    flood = padded.copy()
-    cv2.floodFill(flood, None, (0, 0), 1)
-    return mask | (1 - flood[1:-1, 1:-1])
+    return fill_holes(body > 0).astype(np.uint8)
 
 
 def _touches_edge(

@@ -103,10 +103,9 @@ def object_pixels(
     colour: np.ndarray | None,
     model: TableColour | None,
     params: SegmentationParams,
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """(H, W) bool: the pixels of any object, and the pixels that are surely table (None
-    without a colour model). `heights` is the table-frame z of each pixel (NaN: no depth);
-    `colour` the registered RGB image, `model` its table's colour."""
+) -> np.ndarray:
+    """(H, W) bool: the pixels of any object. `heights` is the table-frame z of each pixel
+    (NaN: no depth); `colour` the registered RGB image, `model` its table's colour."""
     valid = np.isfinite(heights)
     z = np.where(valid, heights, 0.0).astype(np.float32)
     high = in_box & valid & (z > params.min_height) & (z < params.max_height)
@@ -131,7 +130,7 @@ def object_pixels(
     keep = seeded >= MIN_SEED_PX
     keep[0] = False
     mask = cv2.morphologyEx(keep[labels].astype(np.uint8), cv2.MORPH_OPEN, SQUARE3) > 0
-    return fill_holes(mask, table_like), table_like
+    return fill_holes(mask, table_like)
 
 
 def side_walls(z: np.ndarray, on: np.ndarray, params: SegmentationParams) -> np.ndarray:
@@ -198,7 +197,7 @@ def split_instances(
     # every separate piece of the mask that no core reached keeps a label of its own
     rest = mask & (labels == 0)
     if rest.any():
-        extra, extra_labels = cv2.connectedComponents(rest.astype(np.uint8), connectivity=8)
+        _, extra_labels = cv2.connectedComponents(rest.astype(np.uint8), connectivity=8)
         labels[rest] = extra_labels[rest] + labels.max()
     return _absorb_small(labels, min_pixels)
 

@@ -19,8 +19,17 @@ class InvalidInputError(PushbotError):
     """A user-supplied input (file, argument, polygon, frame) cannot be used."""
 
 
-class SeveralObjectsError(InvalidInputError):
+class ChoiceError(InvalidInputError):
+    """The object to push must be chosen (again): several and none chosen, or none at the
+    point chosen."""
+
+
+class SeveralObjectsError(ChoiceError):
     """Several objects are on the table and none was chosen."""
+
+
+class NoObjectThereError(ChoiceError):
+    """No object lies at the table point chosen."""
 
 
 class DependencyError(PushbotError):

@@ -346,3 +346,13 @@ def test_colour_keeps_holes_of_table_and_pixels_without_depth_and_leaves_shadows
     assert seen[hole].mean() < 0.1 and seen[strip].mean() > 0.8 and seen[shadow].mean() < 0.02
     depth_only = perceive(depth, K, T, config).mask_image > 0
     assert depth_only[hole].mean() > 0.9  # without colour a hole cannot be told from a gap
+
+
+@pytest.mark.parametrize("missing", [np.nan, 0.0])
+def test_an_object_with_a_hole_without_depth_returns_is_perceived(missing):
+    """NaN (as converted frames have) or 0 (as a RealSense reports) inside an object: no crash."""
+    depth, T = flat_scene([(200, 260, 300, 360)])
+    depth[215:245, 315:345] = missing
+    found = perceive(depth, K, T, PerceptionConfig((-0.25, 0.25, -0.2, 0.2)))
+    side = 60 * 0.48 / 525.0  # 60 px at 0.48 m: 5.5 cm, the hole filled
+    assert found.area_m2 == pytest.approx(side * side, rel=0.15)

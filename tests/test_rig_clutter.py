@@ -137,3 +137,56 @@ def near(segments: np.ndarray, xy: tuple[float, float], within: float = 0.065) -
 
 def table_untouched(operator) -> bool:
     return operator.table.chosen_xy is None and not operator.busy
+
+
+def test_every_part_of_another_object_blocks_and_the_approach_clears_the_tallest():
+    """An obstacle in two parts (a handle apart from its body) blocks a path through either; the
+    tool travels to a push above the tallest object seen, not only the pushed one."""
+    from types import SimpleNamespace
+
+    from pushbot.planning.obstacles import blocked_pushes
+    from pushbot.planning.trial import plan_prior
+
+    def found(cells: list[tuple[slice, slice]], height: float = 0.02) -> SimpleNamespace:
+        mask = np.zeros((224, 224), np.uint8)
+        for rows, cols in cells:
+            mask[rows, cols] = 1
+        return SimpleNamespace(mask_topdown=mask, metres_per_pixel=0.003, centre=(0.4, 0.0),
+                               height_m=height)  # fmt: skip
+
+    pushed = found([(slice(100, 124), slice(60, 84))])  # x 0.246-0.318, y -0.038-0.035
+    # a body (x 0.437-0.497) and its handle apart from it (x 0.354-0.366), ahead of the push
+    other = found([(slice(100, 124), slice(124, 144)), (slice(100, 124), slice(96, 100))])
+    starts = np.array([[0.33, 0.0], [0.29, 0.06]])
+    ends = np.array([[0.36, 0.0], [0.29, 0.09]])
+    hits = blocked_pushes(pushed, [other], starts, ends, 0.01, 0.00475, 0.01)
+    assert hits.tolist() == [True, False]  # the handle is in the first's way, the body is not
+
+    view = SimpleNamespace(mask=pushed.mask_topdown, centre=(0.4, 0.0), pose=np.array(
+        [0.28, 0.0, 0.0]))  # fmt: skip
+    with pytest.raises(PathBlockedError, match="none of 50 prior pushes"):
+        plan_prior(view, np.random.default_rng(0), None,
+                   lambda s, e: np.ones(len(s), bool))  # fmt: skip
+
+
+def test_a_pick_with_no_object_there_is_refused_in_one_line(tmp_path, capsys):
+    others = [{"shape": "circle_7", "pose": [*OTHER_XY, 0.0], "height": 0.02}]
+    config = write_sim_config(tmp_path / "clutter.yaml", others=others)
+    out = tmp_path / "session"
+    assert main(["collect-priors", "--config", str(config), "--out", str(out), "--pushes", "1",
+                 "--pick", "0.30,-0.2"]) == 2  # fmt: skip
+    error = capsys.readouterr().err.strip()
+    assert "\n" not in error and "no object at (0.300, -0.200) m" in error
+    assert not out.exists()
+
+
+def test_the_tool_travels_above_a_taller_neighbour(rig):
+    table = RigTable(rig)
+    table.choose(np.array(MAIN_XY))
+    table.observe()
+    seen = table.last_perception
+    tall = type(seen.others[0])(**{**vars(seen.others[0]), "height_m": 0.12})
+    seen.others = [tall]
+    assert table._approach(seen) >= 0.12 + 0.02 + rig.config.pusher.tip_radius - 1e-9
+    seen.others = []
+    assert table._approach(seen) == pytest.approx(table.heights.approach)

@@ -79,8 +79,9 @@ def _time(fn, repeats: int) -> float:  # noqa: ANN001
 
 
 def run_bench(repeats: int = 50) -> dict:
-    """Median ms per frame: every object found, with colour and depth, with the table plane
-    fitted and given, and depth only; a plain open3d pipeline on the same frames."""
+    """ms per frame (the mean over the frames of each one's median): every object found, with
+    colour and depth, with the table plane fitted and given, and depth only; a plain open3d
+    pipeline on the same frames."""
     bench = frames()
     K, T, config = bench.K, bench.T, bench.config
     pairs = list(zip(bench.depths, bench.colours, strict=True))

@@ -48,7 +48,8 @@ def register(groups: Subparsers) -> None:
     choice = perceive.add_mutually_exclusive_group()
     choice.add_argument("--pick", type=table_point, metavar="X,Y",
                         help="push the object at this table-frame point (m)")  # fmt: skip
-    choice.add_argument("--largest", action="store_true", help="push the largest object")
+    choice.add_argument("--largest", action="store_true",
+                        help="push the largest object wholly in view")  # fmt: skip
     perceive.add_argument("--out", type=Path, required=True, help="directory to write into")
     perceive.add_argument("--json", action="store_true", help="print object.json")
     perceive.set_defaults(run=_perceive)

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from hardware.errors import InvalidInputError, SeveralObjectsError
+from hardware.errors import ChoiceError, InvalidInputError, SeveralObjectsError
 from hardware.look import still_frame
 from hardware.types import PushCommand, ToolPose
 from pushbot.errors import PathBlockedError
@@ -25,7 +25,8 @@ STANDOFF_M = 0.01
 #: A push is refused when the pusher tip, or the pushed object carried the push's length along
 #: it, would come this close to another object (m).
 OBSTACLE_MARGIN_M = 0.01
-#: Between looks the tracked object is the one within this distance of its last position (m).
+#: Between looks the tracked object is the one within this distance of its last position (m;
+#: `SEARCH_RADIUS_M` when it is the only object in view).
 TRACK_TOLERANCE_M = 0.05
 
 
@@ -65,6 +66,7 @@ class RigTable:
         self.candidates: Any = None
         self.candidates_frame: Any = None
         self.last_xy = np.array(rig.pusher.home_pose.position[:2]) + self.mount[:2, 3]
+        self._tracked_xy = self.last_xy.copy()  # where the pushed object was last seen
 
     def choose(self, xy: np.ndarray) -> None:
         """Push the object at table point `xy` from the next look on (a new object: its θ is
@@ -73,6 +75,7 @@ class RigTable:
 
         self.chosen_xy = np.asarray(xy, dtype=float)[:2].copy()
         self.tracker = RotationTracker()
+        self.frame = None  # no session's θ frame any more: a session restores its own
         self.last_xy = self.chosen_xy.copy()
 
     @property
@@ -114,6 +117,7 @@ class RigTable:
         15 cm once tracked), until the object is wholly in view. An object too flat or too tall
         for the pusher is refused (`ObjectUnfitError`)."""
         self.heights = None  # until this look's object is measured and accepted
+        self._tracked_xy = self.last_xy.copy()  # the search moves the camera's aim, not this
         view = self._search()
         self.heights = push_heights(self.last_perception.height_m, self.rig.config.pusher,
                                     self.rig.config.safety, self.perception.max_height)  # fmt: skip
@@ -122,8 +126,8 @@ class RigTable:
     def _search(self) -> View:
         try:
             return self._observe()
-        except SeveralObjectsError:
-            raise  # the operator must choose: searching elsewhere would not help
+        except ChoiceError:
+            raise  # the operator must choose (again): searching elsewhere would not help
         except InvalidInputError:
             pass
         limits = self.rig.config.safety
@@ -144,7 +148,7 @@ class RigTable:
             self.last_xy = np.asarray(spot, dtype=float)  # the camera over this table point
             try:
                 return self._observe()
-            except SeveralObjectsError:
+            except ChoiceError:
                 raise
             except InvalidInputError as exc:
                 last = exc
@@ -161,24 +165,37 @@ class RigTable:
         try:
             result = self._pick(objects)
         except InvalidInputError:  # none to push here: the objects are shown all the same
-            self.candidates, self.candidates_frame = objects, frame
+            self.candidates_frame, self.candidates = frame, objects
             raise
         self.chosen_xy = None  # found: from now on it is tracked
         self.T_world_table = result.T_world_table
         self.last_frame, self.last_perception = frame, result
-        # after the pushed one, so that a watcher never sees these objects with an older one
-        self.candidates, self.candidates_frame = objects, frame
+        self.candidates_frame, self.candidates = frame, objects  # the frame first: a watcher
+        # reads `candidates`, then its frame
         theta = self.tracker.update(result.mask_topdown, float(result.pose[2]))
         self.last_xy = result.pose[:2].copy()
         pose = np.array([result.pose[0], result.pose[1], theta])
         return View(result.mask_topdown, result.centre, pose)
+
+    def _approach(self, seen: Any) -> float:
+        """How high above the table the tool travels to and from a push: above the pushed
+        object and above every other object seen (the travel moves are straight lines from and
+        to the look pose, which may pass over them)."""
+        tallest = max([o.height_m for o in seen.others], default=0.0)
+        pusher, limits = self.rig.config.pusher, self.rig.config.safety
+        return max(self.heights.approach, tallest + pusher.tip_radius + limits.object_clearance)
 
     def _pick(self, objects: Any) -> Any:
         """The object to push among those seen: the one tracked so far (nearest its last
         position), the one the operator chose, or the only one; several and no choice is
         refused (`SeveralObjectsError`), naming them."""
         if self.tracker.theta is not None:
-            return objects.choose(tuple(self.last_xy), tolerance=TRACK_TOLERANCE_M)
+            try:
+                # alone in view it may have slid further than among others
+                near = SEARCH_RADIUS_M if len(objects.objects) == 1 else TRACK_TOLERANCE_M
+                return objects.choose(tuple(self._tracked_xy), tolerance=near)
+            except ChoiceError as exc:  # not in this view: the search goes on
+                raise InvalidInputError(str(exc)) from None
         if self.chosen_xy is not None:
             return objects.choose(tuple(self.chosen_xy))
         try:
@@ -220,7 +237,7 @@ class RigTable:
             start=(float(start[0]), float(start[1])),
             end=(float(end[0]), float(end[1])),
             push_z=line_z + self.heights.push,
-            approach_z=max(line_z, object_z) + self.heights.approach,
+            approach_z=max(line_z, object_z) + self._approach(seen),
             speed=self.speed,
             travel_speed=self.rig.pusher.travel_speed,
         )

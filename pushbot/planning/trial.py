@@ -99,7 +99,8 @@ def plan_prior(
     direction would carry the object's far side out of that box is drawn again (up to 50
     times): inside the box the draw is the paper's, near its edge the pushes turn inward, so a
     session does not push the object out of the camera's and the arm's reach. A push that
-    `blocked(starts, ends)` says would hit another object is drawn again too."""
+    `blocked(starts, ends)` says would hit another object is drawn again too; 50 such draws in
+    a row are refused (`PathBlockedError`), before anything moves."""
     polygon = mask_contour(view.mask, METRES_PER_PIXEL, view.centre)
     radius = float(np.linalg.norm(polygon - view.pose[:2], axis=1).max()) if keep_within else 0.0
     for _ in range(50):
@@ -111,6 +112,12 @@ def plan_prior(
             continue
         if blocked is None or not blocked(actions.starts, actions.ends)[0]:
             break
+    else:
+        if blocked is not None and blocked(actions.starts, actions.ends)[0]:
+            raise PathBlockedError(
+                "none of 50 prior pushes drawn keeps clear of the other objects on the table: "
+                "move them apart"
+            )
     return PlannedPrior(contact[0], normal[0], angle, actions.starts[0], actions.ends[0])
 
 

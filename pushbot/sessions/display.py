@@ -53,8 +53,12 @@ def map_geometry(amap: AffordanceMap, pose: np.ndarray, z: float) -> MapGeometry
                        lift(ends, z + LIFT_M), np.linalg.norm(amap.std[:, :2], axis=1))  # fmt: skip
 
 
+LEFT_OUT_RGB = (128, 128, 128)
+
+
 def colours(values: np.ndarray, reverse: bool = False) -> np.ndarray:
-    """uint8 (n, 3) viridis colours, low = dark (or bright with `reverse`)."""
+    """uint8 (n, 3) viridis colours, low = dark (or bright with `reverse`); a non-finite value
+    (an action left out: it would hit another object) is grey."""
     from matplotlib import colormaps
 
     v = np.asarray(values, dtype=float)
@@ -63,7 +67,9 @@ def colours(values: np.ndarray, reverse: bool = False) -> np.ndarray:
     t = np.where(finite, (v - lo) / max(hi - lo, 1e-12), 0.0)
     if reverse:
         t = 1.0 - t
-    return (colormaps["viridis"](t)[:, :3] * 255).astype(np.uint8)
+    out = (colormaps["viridis"](t)[:, :3] * 255).astype(np.uint8)
+    out[~finite] = LEFT_OUT_RGB
+    return out
 
 
 def mechanics_text(m: dict[str, Any]) -> str:

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from hardware.config import RigConfig
-from hardware.errors import SeveralObjectsError
+from hardware.errors import ChoiceError
 from pushbot.errors import ObjectUnfitError
 from pushbot.planning.rig_table import RigTable
 from pushbot.rig.build import build_rig, camera_mount, load_rig_config
@@ -47,13 +47,13 @@ def session_meta(config: RigConfig, nominal_mount: bool) -> dict[str, str]:
 
 @contextmanager
 def unmade_if_unfit(out: Path) -> Iterator[None]:
-    """A new session directory whose object the pusher refuses at the first look (too flat or
-    too tall, or one of several and none chosen) is removed again: nothing was pushed, nothing
-    is left half-made."""
+    """A new session directory whose object is refused at the first look (too flat or too tall
+    for the pusher, one of several and none chosen, none at the point chosen) is removed again:
+    nothing was pushed, nothing is left half-made."""
     new = not out.exists()
     try:
         yield
-    except (ObjectUnfitError, SeveralObjectsError):
+    except (ObjectUnfitError, ChoiceError):
         if new and out.is_dir():
             shutil.rmtree(out)
         raise

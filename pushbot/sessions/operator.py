@@ -299,12 +299,14 @@ class Operator:
     def choose_object(self, xy: np.ndarray) -> bool:
         """Push the object at table point `xy` from now on (its θ tracked afresh) and look at
         it; refused while a job runs (a session keeps the object it started with)."""
-        if self.busy:
-            self.say(f"busy ({self.state.value}): finish it before choosing another object")
-            return False
-        self.table.choose(np.asarray(xy, dtype=float))
-        self.say(f"object at ({float(xy[0]):.3f}, {float(xy[1]):.3f}) chosen: looking at it")
-        return self.look()
+        chosen = np.asarray(xy, dtype=float)
+
+        def work() -> None:  # in the job, so no other job can start between choice and look
+            self.table.choose(chosen)
+            self.say(f"object at ({chosen[0]:.3f}, {chosen[1]:.3f}) chosen: looking at it")
+            self.observer.on_look(0, look(self.table))
+
+        return self._submit(OperatorState.LOOKING, work)
 
     def set_target(self, xy: np.ndarray) -> bool:
         """A new target (table frame), refused outside the workspace; a trial under way takes

@@ -20,13 +20,13 @@ import numpy as np
 
 from calibration.pointcloud import dense_points
 from hardware.errors import (
+    ChoiceError,
     DeviceError,
     InvalidInputError,
     PushbotError,
     SafetyError,
-    SeveralObjectsError,
 )
-from pushbot.errors import ObjectUnfitError, SessionFault
+from pushbot.errors import ObjectUnfitError, PathBlockedError, SessionFault
 from pushbot.planning.planner import DEFAULT_CONFIG, PlannerConfig
 from pushbot.planning.rig_table import RigTable
 from pushbot.planning.trial import (
@@ -118,7 +118,7 @@ def _first_look(
         log.save_view("reference", reference)
     try:
         first = look(table)
-    except (ObjectUnfitError, SeveralObjectsError) as exc:  # bad input, not a fault
+    except (ObjectUnfitError, ChoiceError) as exc:  # bad input, not a fault
         raise type(exc)(f"{exc}; nothing was pushed") from None
     except (DeviceError, InvalidInputError, SafetyError) as exc:
         try:
@@ -332,7 +332,13 @@ def trial_session(
     while not trial.done:
         if retargeted() and trial.done:  # the new target is where the object already is
             break
-        planned = trial.plan()
+        try:
+            planned = trial.plan()
+        except PathBlockedError as exc:  # every push would hit another object: it ends here
+            log.append({"kind": PLAN, "status": "fault", "index": index, "error": str(exc)})
+            obs.on_message(f"trial ended: {exc}")
+            ended = str(exc)
+            break
         obs.on_plan(index, trial, planned)
         if not should_continue():  # (the UI waits here for step / run)
             break
@@ -371,10 +377,9 @@ def trial_session(
 
 def others_image(perception: Any) -> np.ndarray:
     """(H, W) uint8 0/255: the image masks of the objects other than the pushed one."""
-    out = np.zeros_like(perception.mask_image)
-    for other in perception.others:
-        out |= other.mask_image
-    return out
+    from calibration.perception import union_image
+
+    return union_image(perception.others, perception)
 
 
 def look_from_last(table: RigTable, view: View) -> Look:

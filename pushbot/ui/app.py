@@ -55,9 +55,9 @@ class WebUI(Observer):
         """A click on an object the last look saw chooses it (when no job runs); elsewhere it
         sets the target."""
         operator = self.operator
-        if operator.object_at(xy) and not operator.busy:
+        if operator.object_at(xy):
             if self.panel.permits(client_id, "choose the object"):
-                operator.choose_object(xy)
+                operator.choose_object(xy)  # refused in the log while a job runs
             return
         self._set_target(client_id, xy)
 
@@ -68,19 +68,15 @@ class WebUI(Observer):
         seen = table.candidates
         if seen is None or seen is self._candidates:
             return
-        chosen = table.last_perception
-        others = [o for o in seen.objects if o is not chosen]
+        frame = table.candidates_frame
+        others = [o for o in seen.objects if o is not seen.chosen]
         z = self.scene.table_z
         self.scene.show_others([outline(o.mask_topdown, o.centre, z) for o in others])
-        if len(others) == len(seen.objects):  # refused: none chosen
-            frame = table.candidates_frame
-            union = np.zeros(frame.depth.shape, np.uint8)
-            for o in others:
-                union |= o.mask_image
+        if seen.chosen is None and frame is not None:  # none chosen: all of them, to click
             k = frame.intrinsics
             self.camera.show_candidates({
-                "colour": frame.colour, "others_image": union, "K": np.array([k.fx, k.fy,
-                k.cx, k.cy]), "T_base_camera": frame.T_base_camera,
+                "colour": frame.colour, "others_image": seen.union_image(),
+                "K": np.array([k.fx, k.fy, k.cx, k.cy]), "T_base_camera": frame.T_base_camera,
                 "T_world_table": seen.T_world_table,
             })  # fmt: skip
         self._candidates = seen  # drawn

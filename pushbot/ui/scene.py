@@ -12,11 +12,11 @@ from hardware.safety import SafetyLimits
 from pushbot.planning.trial import PlannedPush, Trial
 from pushbot.sessions.display import colours, map_geometry, outline
 from pushbot.sessions.observers import Look
+from pushbot.ui.camera import OTHERS_RGB
 
 TARGET_LIFT_M = 0.004  # heights above the table, so nothing flickers into its surface
 NEXT_LIFT_M = 0.006
 HISTORY_LIFT_M = 0.008
-OTHERS_RGB = (0, 200, 255)  # the objects not pushed, as in the camera image
 
 
 class Scene:
