@@ -59,8 +59,8 @@ def register(groups: Subparsers) -> None:
         "against the source's masks (IoU): tuned on tabletop_depth, scored on "
         "clutter_primesense (never tuned on), with colour and depth only, and leave-one-out "
         "over all 10; the sets ship in tests/data/real.",
-        epilog="example:\n  pushbot evaluate perception --figure docs/perception-masks.png\n"
-        "  pushbot evaluate perception --json > benchmarks/perception-accuracy.json",
+        epilog="examples:\n  pushbot evaluate perception --figure docs/perception-masks.png\n"
+        "  pushbot evaluate perception --json",
     )
     perception.add_argument(
         "--data", type=Path, help="the real recordings (default: tests/data/real)"
