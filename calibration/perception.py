@@ -109,12 +109,6 @@ class Perception:
     #: Its place among the frame's objects (0 = the largest), and the others (once chosen).
     index: int = 0
     others: list[Perception] = field(default_factory=list, repr=False)
-    join_max_area: float = 0.0
-
-    @property
-    def joinable(self) -> bool:
-        """Small enough to be a piece of a larger object that depth broke off."""
-        return self.area_m2 < self.join_max_area
 
     def distance_to(self, xy: tuple[float, float]) -> float:
         """From the table point `xy` to the nearest cell of the top-down mask (0 inside; m)."""
@@ -406,7 +400,6 @@ def _one_object(
         metres_per_pixel=config.metres_per_pixel,
         stats={"object_points": int(len(index))},
         workspace=config.workspace,
-        join_max_area=config.join_max_area,
     )
 
 
@@ -419,9 +412,8 @@ def _join_parts(objects: list[Perception], frame: _FramePoints) -> list[Percepti
     kept: list[Perception] = []
     for piece in objects:
         host = None
-        for position, big in enumerate(kept):
-            if not piece.joinable:
-                break
+        small = piece.area_m2 < config.join_max_area  # else an object of its own
+        for position, big in enumerate(kept if small else []):
             if big.area_m2 <= piece.area_m2:
                 continue
             distance = cv2.distanceTransform(1 - big.mask_topdown, cv2.DIST_L2, 5)
