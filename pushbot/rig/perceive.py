@@ -8,7 +8,8 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,28 @@ def perceive_files(
     images (objects_topdown.png, objects_image.png: pixel value = the object's number); and
     overlay.png with a colour image, which is also used to find the objects. The summary and
     the chosen object's area (m²). Intrinsics come from a calibration file or from `K`."""
+    with _removed_if_refused(out):
+        return _perceive(depth_path, camera_pose, out, intrinsics_path, K, color_path,
+                         workspace_box, min_height, previous, pick, largest)  # fmt: skip
+
+
+@contextmanager
+def _removed_if_refused(out: Path) -> Iterator[None]:
+    """An --out this run made is removed again, if still empty, when the frame is refused."""
+    made = not out.exists()
+    try:
+        yield
+    except BaseException:
+        if made and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()
+        raise
+
+
+def _perceive(
+    depth_path: Path, camera_pose: Path, out: Path, intrinsics_path: Path | None,
+    K: Sequence[float] | None, color_path: Path | None, workspace_box: Sequence[float] | None,
+    min_height: float, previous: Path | None, pick: Sequence[float] | None, largest: bool,
+) -> tuple[dict[str, Any], float]:  # fmt: skip
     import cv2
 
     from calibration.files import load_intrinsics, load_pose
