@@ -80,19 +80,21 @@ def test_the_operator_ui_drives_the_stand_in_from_the_browser(served, browser, t
 
     # a page without the token: it watches and may e-stop, but moves nothing
     viewer = open_page(browser, f"http://127.0.0.1:{port}/")
+    # each wait on a browser round trip is generous: a software-rendered page on 2 busy cores
+    # has shown the log 3-7 s behind the server when idle and over 10 s in a CI run
     for control in ("Collect priors", "Plan", "Look again", "Clear e-stop"):
         click(viewer, control)
-        wait_for(lambda: "no operator token" in log_text(ui), 10, "the refusal")
+        wait_for(lambda: "no operator token" in log_text(ui), 60, "the refusal")
         ui.panel.lines.clear()
     time.sleep(1.0)
     assert not operator.busy and np.allclose(rig.scene.object_pose(), start, atol=1e-6)
     click(viewer, "EMERGENCY STOP")
-    wait_for(lambda: rig.pusher.estopped, 10, "the e-stop latch")
+    wait_for(lambda: rig.pusher.estopped, 60, "the e-stop latch")
 
     # the operator's page (token in the URL)
     page = open_page(browser, operator_url("127.0.0.1", port, TOKEN))
     click(page, "Clear e-stop")
-    wait_for(lambda: not rig.pusher.estopped, 10, "the e-stop to clear")
+    wait_for(lambda: not rig.pusher.estopped, 60, "the e-stop to clear")
     click(page, "Collect priors")
     wait_for(
         lambda: "3 prior pushes recorded" in log_text(ui),
@@ -102,12 +104,13 @@ def test_the_operator_ui_drives_the_stand_in_from_the_browser(served, browser, t
     )
     moved = rig.scene.object_pose()
     assert np.linalg.norm(moved[:2] - start[:2]) > 0.003  # the stand-in's object was pushed
-    page.get_by_text("3 prior pushes recorded").first.wait_for(timeout=10000)
+    # the page shows it too; 3-7 s behind the server here when idle, over 10 s in a busy CI run
+    page.get_by_text("3 prior pushes recorded").first.wait_for()  # the page default, 120 s
 
     # a click on the table sets the target where the ray meets it
     box = page.locator("canvas").first.bounding_box()
     page.mouse.click(box["x"] + box["width"] * 0.45, box["y"] + box["height"] * 0.45)
-    wait_for(lambda: operator.target is not None, 10, "a target from the click")
+    wait_for(lambda: operator.target is not None, 60, "a target from the click")
     operator.set_target(np.array([moved[0] + 0.06, moved[1]]))  # a short, sure trial
     click(page, "Plan")
     wait_for(lambda: operator.state is OperatorState.WAITING, 60, "the first planned push")
@@ -127,7 +130,7 @@ def test_the_operator_ui_drives_the_stand_in_from_the_browser(served, browser, t
 
     # a second tab shows the same live state
     other = open_page(browser, f"http://127.0.0.1:{port}/")
-    other.get_by_text("3 prior pushes recorded").first.wait_for(timeout=10000)
+    other.get_by_text("3 prior pushes recorded").first.wait_for()
 
     # a farther target (taken between pushes), run, and an e-stop in the middle of a push
     operator.set_target(np.array([moved[0] - 0.16, moved[1]]))
