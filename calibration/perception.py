@@ -16,8 +16,11 @@ from scipy import ndimage
 
 from calibration.pointcloud import check_depth, dense_planes, dense_points, fit_plane, table_frame
 from calibration.segmentation import (
+    COLOUR_SAMPLE_STRIDE,
     MIN_SEED_PX,
+    SQUARE5,
     TableColour,
+    as_u8,
     fill_holes,
     object_pixels,
     object_region,
@@ -30,8 +33,9 @@ from hardware.types import Intrinsics
 #: The table plane is fitted on every 4th pixel in each direction.
 PLANE_STRIDE = 4
 #: The segmentation works in the image rectangle around what rises above the table, this
-#: much wider (px).
+#: much wider (px); that rectangle is found from every `COARSE_STRIDE`-th pixel.
 REGION_MARGIN_PX = 12
+COARSE_STRIDE = 2
 #: A pick must fall within this distance of an object's top-down mask (m).
 PICK_TOLERANCE_M = 0.03
 #: The object's height is this percentile of its points' heights (flying pixels above it).
@@ -182,26 +186,20 @@ def perceive_objects(
     inlier_fraction = float("nan")
     if T_world_table is None:
         T_world_table, inlier_fraction = _fit_table(depth, intrinsics, T_world_camera, config)
-    x, y, z = dense_planes(depth, intrinsics, np.linalg.inv(T_world_table) @ T_world_camera)
-    x0, x1, y0, y1 = config.workspace
+    T_table_camera = np.linalg.inv(T_world_table) @ T_world_camera
+    region, model = _first_look(depth, colour, intrinsics, T_table_camera, config)
+    # every pixel, in the region only
+    x, y, z = dense_planes(depth, intrinsics, T_table_camera, window=region)
     with np.errstate(invalid="ignore"):
-        in_box = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z < config.max_height)
-        high = in_box & (z > config.min_height)
-        model = None
-        if colour is not None:
-            model = TableColour.fit(colour, in_box & (np.abs(z) < config.plane_distance / 2))
-    region = object_region(high, MIN_SEED_PX, REGION_MARGIN_PX)
-    if region is None:
-        raise _nothing_there(config)
+        in_box = _in_workspace(x, y, z, config)
     # a pixel without depth is in the workspace when its neighbours are
-    box = in_box[region]
-    near_box = cv2.dilate(box.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    in_view = box | (near_box & ~np.isfinite(z[region]))
+    near_box = cv2.dilate(as_u8(in_box), SQUARE5) > 0
+    in_view = in_box | (near_box & ~np.isfinite(z))
     crop = colour[region] if colour is not None else None
-    pixels = object_pixels(z[region], in_view, crop, model, config)
+    pixels = object_pixels(z, in_view, crop, model, config)
     min_pixels = _image_min_pixels(depth[region], pixels, intrinsics, config.min_area)
-    crop_labels = split_instances(pixels, z[region], crop, config, min_pixels)
-    cells = np.full(depth.size, -1, np.int64)
+    crop_labels = split_instances(pixels, z, crop, config, min_pixels)
+    cells = np.full(z.size, -1, np.int64)
     inside = np.flatnonzero(in_box)
     cells[inside] = _flat_cells(x.ravel()[inside], y.ravel()[inside], config)
     frame = _FramePoints(z.ravel(), cells, _counts(cells, config), region, depth.shape, config,
@@ -334,6 +332,44 @@ def _fit_table(
     return table_frame(normal, offset), inlier_fraction
 
 
+def _in_workspace(x: np.ndarray, y: np.ndarray, z: np.ndarray, config: PerceptionConfig
+                  ) -> np.ndarray:
+    x0, x1, y0, y1 = config.workspace
+    return (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z < config.max_height)
+
+
+def _first_look(
+    depth: np.ndarray,
+    colour: np.ndarray | None,
+    intrinsics: Intrinsics,
+    T_table_camera: np.ndarray,
+    config: PerceptionConfig,
+) -> tuple[tuple[slice, slice], TableColour | None]:
+    """From every `COARSE_STRIDE`-th pixel: the image rectangle the objects are in (what rises
+    above the table, `REGION_MARGIN_PX` wider) and the table's colour model (None without
+    colour); nothing rising above the table is refused."""
+    x, y, z = dense_planes(depth, intrinsics, T_table_camera, COARSE_STRIDE)
+    with np.errstate(invalid="ignore"):
+        in_box = _in_workspace(x, y, z, config)
+        high = in_box & (z > config.min_height)
+        model = None
+        if colour is not None:
+            table = in_box & (np.abs(z) < config.plane_distance / 2)
+            step = COLOUR_SAMPLE_STRIDE // COARSE_STRIDE
+            model = TableColour.fit(colour[:: COLOUR_SAMPLE_STRIDE, :: COLOUR_SAMPLE_STRIDE],
+                                    table[::step, ::step])  # fmt: skip
+    coarse = object_region(
+        high, -(-MIN_SEED_PX // COARSE_STRIDE**2), -(-REGION_MARGIN_PX // COARSE_STRIDE)
+    )
+    if coarse is None:
+        raise _nothing_there(config)
+    rows, cols = (
+        slice(part.start * COARSE_STRIDE, min(part.stop * COARSE_STRIDE, length))
+        for part, length in zip(coarse, depth.shape, strict=True)
+    )
+    return (rows, cols), model
+
+
 def _image_min_pixels(depth: np.ndarray, pixels: np.ndarray, intrinsics: Intrinsics,
                       area: float) -> int:
     """About how many image pixels `area` (m²) covers at the objects' distance."""
@@ -345,11 +381,12 @@ def _image_min_pixels(depth: np.ndarray, pixels: np.ndarray, intrinsics: Intrins
 
 @dataclass(frozen=True)
 class _FramePoints:
-    """One frame's heights above the table and top-down cells (-1: outside the workspace),
-    the points seen per cell, and the image rectangle the objects were looked for in."""
+    """The heights above the table and top-down cells (-1: outside the workspace) of the pixels
+    in `region`, the image rectangle the objects were looked for in, and the points seen per
+    cell."""
 
-    heights: np.ndarray  # (H * W,) above the table
-    cells: np.ndarray  # (H * W,)
+    heights: np.ndarray  # (pixels in region,) above the table
+    cells: np.ndarray  # (pixels in region,)
     seen: np.ndarray  # (size, size)
     region: tuple[slice, slice]
     shape: tuple[int, int]
@@ -357,9 +394,12 @@ class _FramePoints:
     T_world_table: np.ndarray
 
     def pixel_index(self, mask: np.ndarray, where: tuple[slice, slice]) -> np.ndarray:
-        """The flat image indices of a mask over the image rectangle `where`."""
+        """The flat indices, in `region`, of a mask over the image rectangle `where` (inside
+        `region`)."""
         rows, cols = np.nonzero(mask)
-        return (rows + where[0].start) * self.shape[1] + cols + where[1].start
+        width = self.region[1].stop - self.region[1].start
+        r0, c0 = where[0].start - self.region[0].start, where[1].start - self.region[1].start
+        return (rows + r0) * width + cols + c0
 
 
 def _one_object(
@@ -373,17 +413,19 @@ def _one_object(
     if len(index) == 0:
         return None
     cells = frame.cells[index]
-    raw = _rasterise(cells, frame.seen, config)
-    # clean in the object's own box of the grid (3 cells wider): a tenth of the work
+    # the object's own box of the grid (3 cells wider): a tenth of the work
     rows, cols = cells // config.size, cells % config.size
-    box = (slice(max(int(rows.min()) - 3, 0), int(rows.max()) + 4),
-           slice(max(int(cols.min()) - 3, 0), int(cols.max()) + 4))  # fmt: skip
-    cleaned = _clean(np.ascontiguousarray(raw[box]), config)
+    r0, c0 = max(int(rows.min()) - 3, 0), max(int(cols.min()) - 3, 0)
+    box = (slice(r0, min(int(rows.max()) + 4, config.size)),
+           slice(c0, min(int(cols.max()) + 4, config.size)))  # fmt: skip
+    cleaned = _clean(_rasterise(rows - r0, cols - c0, frame.seen[box]), config)
     if cleaned is None:
         return None
-    mask = np.zeros_like(raw)
+    mask = np.zeros((config.size, config.size), np.uint8)
     mask[box] = cleaned
-    pose, extent = mask_pose(mask, config.metres_per_pixel, config.centre)
+    rows, cols = np.nonzero(cleaned)
+    pose, extent = _cells_pose(rows + r0, cols + c0, config.size, config.metres_per_pixel,
+                               config.centre)  # fmt: skip
     z = frame.heights[index]
     above = z > config.min_height
     mask_image = np.zeros(frame.shape, np.uint8)
@@ -392,9 +434,9 @@ def _one_object(
         mask_topdown=mask,
         mask_image=mask_image,
         pose=pose,
-        area_m2=float(mask.sum() * config.metres_per_pixel**2),
+        area_m2=float(len(rows) * config.metres_per_pixel**2),
         extent_m=extent,
-        height_m=float(np.percentile(z[above] if above.any() else z, TOP_PERCENTILE)),
+        height_m=_percentile(z[above] if above.any() else z, TOP_PERCENTILE),
         T_world_table=frame.T_world_table,
         centre=config.centre,
         metres_per_pixel=config.metres_per_pixel,
@@ -465,27 +507,42 @@ def _counts(flat: np.ndarray, config: PerceptionConfig) -> np.ndarray:
     return np.bincount(flat[flat >= 0], minlength=n).reshape(config.size, config.size)
 
 
-def _rasterise(object_cells: np.ndarray, seen: np.ndarray, config: PerceptionConfig) -> np.ndarray:
-    """A cell is the object's when most of the points seen in it are (an unbiased edge: a cell
-    the object only grazes is mostly table); a cell without table points (occluded) counts as
-    the object's as soon as it has object points."""
-    on_object = _counts(object_cells, config)
-    return ((on_object > 0) & (2 * on_object >= seen)).astype(np.uint8)
+def _rasterise(rows: np.ndarray, cols: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """The object's cells in a box of the grid, from its points' cells (`rows`, `cols` in the
+    box) and the points `seen` in each of the box's cells. A cell is the object's when most of
+    the points seen in it are (an unbiased edge: a cell the object only grazes is mostly
+    table); a cell without table points (occluded) counts as soon as it has object points."""
+    height, width = seen.shape
+    on_object = np.bincount(rows * width + cols, minlength=height * width).reshape(seen.shape)
+    return as_u8((on_object > 0) & (2 * on_object >= seen))
+
+
+_CROSS3 = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
 
 
 def _clean(raw: np.ndarray, config: PerceptionConfig) -> np.ndarray | None:
     """One object's top-down cells: small gaps closed, its largest part and the parts near it
     (specks dropped), holes filled (the pushed outline is the outer one); None for a speck."""
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
-    closed = cv2.morphologyEx(raw, cv2.MORPH_CLOSE, kernel)
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(closed, connectivity=8)
-    min_pixels = config.min_area / config.metres_per_pixel**2
-    blobs = [i for i in range(1, count) if stats[i, cv2.CC_STAT_AREA] >= min_pixels]
-    if not blobs:
+    closed = cv2.morphologyEx(raw, cv2.MORPH_CLOSE, _CROSS3)
+    count, labels = cv2.connectedComponents(closed, connectivity=8)  # (with stats: 2x slower)
+    blobs = np.bincount(labels.ravel(), minlength=count) >= (
+        config.min_area / config.metres_per_pixel**2
+    )
+    blobs[0] = False
+    if not blobs.any():
         return None
-    body = np.isin(labels, blobs).astype(np.uint8)
-    body = cv2.morphologyEx(body, cv2.MORPH_CLOSE, kernel)
+    body = blobs.astype(np.uint8)[labels]
+    body = cv2.morphologyEx(body, cv2.MORPH_CLOSE, _CROSS3)
     return fill_holes(body > 0).astype(np.uint8)
+
+
+def _percentile(values: np.ndarray, q: float) -> float:
+    """np.percentile's (linear) `q`-th percentile, by a partial sort."""
+    position = q / 100 * (len(values) - 1)
+    low = int(math.floor(position))
+    high = min(low + 1, len(values) - 1)
+    part = np.partition(values, (low, high))
+    return float(part[low] + (part[high] - part[low]) * (position - low))
 
 
 def _touches_edge(
@@ -511,15 +568,28 @@ def mask_pose(
 ) -> tuple[np.ndarray, tuple[float, float]]:
     """Centroid and principal-axis angle θ in [-90°, 90°) of a top-down mask, and its extent."""
     rows, cols = np.nonzero(mask)
-    xy = pixel_to_world(np.stack([rows, cols], 1), metres_per_pixel, mask.shape[0], centre)
-    mean = xy.mean(axis=0)
-    cov = np.cov((xy - mean).T) if len(xy) > 1 else np.eye(2)
+    return _cells_pose(rows, cols, mask.shape[0], metres_per_pixel, centre)
+
+
+def _cells_pose(
+    rows: np.ndarray, cols: np.ndarray, size: int, metres_per_pixel: float,
+    centre: tuple[float, float],
+) -> tuple[np.ndarray, tuple[float, float]]:
+    """`mask_pose` of the cells (`rows`, `cols`) of a `size`-cell mask."""
+    x = centre[0] + (cols + 0.5 - size / 2.0) * metres_per_pixel
+    y = centre[1] - (rows + 0.5 - size / 2.0) * metres_per_pixel
+    mean = np.array([x.mean(), y.mean()])
+    dx, dy = x - mean[0], y - mean[1]
+    if len(x) > 1:
+        cov = np.array([[dx @ dx, dx @ dy], [dx @ dy, dy @ dy]]) / (len(x) - 1)
+    else:
+        cov = np.eye(2)
     values, vectors = np.linalg.eigh(cov)
     axis = vectors[:, int(np.argmax(values))]
     theta = math.atan2(axis[1], axis[0])
     theta = (theta + math.pi / 2) % math.pi - math.pi / 2
-    along = (xy - mean) @ np.array([math.cos(theta), math.sin(theta)])
-    across = (xy - mean) @ np.array([-math.sin(theta), math.cos(theta)])
+    c, s = math.cos(theta), math.sin(theta)
+    along, across = dx * c + dy * s, dy * c - dx * s
     extent = (
         float(np.ptp(along) + metres_per_pixel),
         float(np.ptp(across) + metres_per_pixel),

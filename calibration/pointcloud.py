@@ -62,12 +62,13 @@ def check_depth(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
             f"{intrinsics.width}x{intrinsics.height}"
         )
     depth = depth.astype(np.float32, copy=False)
-    valid = np.isfinite(depth) & (depth > 0)
+    sample = depth[::2, ::2]  # every 4th pixel is enough to tell
+    valid = np.isfinite(sample) & (sample > 0)
     if valid.mean() < 0.05:
         raise InvalidInputError(
             f"the depth frame is empty: {valid.mean() * 100:.1f}% of its pixels are finite and > 0"
         )
-    median = float(np.median(depth[::4, ::4][valid[::4, ::4]]))  # a sample is enough
+    median = float(np.median(sample[::2, ::2][valid[::2, ::2]]))
     if median > 20.0:
         raise InvalidInputError(
             f"depth values look like millimetres (median {median:.0f}); give metres"
@@ -83,12 +84,16 @@ def dense_points(
 
 
 def dense_planes(
-    depth: np.ndarray, intrinsics: Intrinsics, T_frame_camera: np.ndarray, stride: int = 1
+    depth: np.ndarray,
+    intrinsics: Intrinsics,
+    T_frame_camera: np.ndarray,
+    stride: int = 1,
+    window: tuple[slice, slice] = (slice(None), slice(None)),
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The x, y and z of every `stride`-th pixel's point in a frame, each a contiguous (H, W)
-    float32 array; NaN where there is no depth."""
-    rx, ry = (plane[::stride, ::stride] for plane in _ray_planes(intrinsics))
-    z = depth[::stride, ::stride]
+    """The x, y and z of every `stride`-th pixel's point in a frame (of the rectangle `window`
+    of those pixels only, if given), each a float32 array; NaN where there is no depth."""
+    rx, ry = (plane[window] for plane in _ray_planes(intrinsics, stride))
+    z = depth[::stride, ::stride][window]
     z = np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32)
     R = T_frame_camera[:3, :3].astype(np.float32)
     t = T_frame_camera[:3, 3].astype(np.float32)
@@ -104,9 +109,9 @@ def dense_planes(
 
 
 @lru_cache(maxsize=8)
-def _ray_planes(intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
-    """x/z and y/z of every pixel, each a contiguous (H, W) array."""
-    rays = ray_map(intrinsics)
+def _ray_planes(intrinsics: Intrinsics, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """x/z and y/z of every `stride`-th pixel, each a contiguous array."""
+    rays = ray_map(intrinsics)[::stride, ::stride]
     planes = (np.ascontiguousarray(rays[..., 0]), np.ascontiguousarray(rays[..., 1]))
     for plane in planes:
         plane.setflags(write=False)
@@ -114,28 +119,34 @@ def _ray_planes(intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fit_plane(
-    points: np.ndarray, distance: float = 0.004, samples: int = 6000, seed: int = 0
+    points: np.ndarray,
+    distance: float = 0.004,
+    samples: int = 6000,
+    seed: int = 0,
+    ransac_samples: int = 1500,
 ) -> tuple[np.ndarray, float, float]:
     """The dominant plane n.p + d = 0 (n pointing to +z) and its inlier fraction.
 
-    RANSAC on at most `samples` points, then a least-squares fit to all its inliers.
+    open3d's RANSAC on `ransac_samples` of at most `samples` points, then a least-squares fit
+    to all the inliers among the `samples` (RANSAC's time grows with its points, the fit's
+    accuracy with the refit's).
     """
     if len(points) < 100:
         raise InvalidInputError(f"only {len(points)} points to fit the table plane on")
     rng = np.random.default_rng(seed)
     subset = points[rng.choice(len(points), min(samples, len(points)), replace=False)]
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(subset.astype(np.float64)))
+    subset = subset.astype(np.float64)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(subset[:ransac_samples]))
     o3d.utility.random.seed(seed)
-    (a, b, c, d), inliers = cloud.segment_plane(distance, 3, 200)
-    normal = np.array([a, b, c])
-    residual = np.abs(subset @ normal + d)
-    inlier_points = subset[residual < distance].astype(np.float64)
+    (a, b, c, d), _ = cloud.segment_plane(distance, 3, 200)
+    inliers = np.abs(subset @ np.array([a, b, c]) + d) < distance
+    inlier_points = subset[inliers]
     centre = inlier_points.mean(axis=0)
-    _, _, vt = np.linalg.svd(inlier_points - centre, full_matrices=False)
-    normal = vt[2]
+    centred = inlier_points - centre
+    normal = np.linalg.eigh(centred.T @ centred)[1][:, 0]  # the least-variance direction
     if normal[2] < 0:
         normal = -normal
-    return normal, float(-normal @ centre), len(inliers) / len(subset)
+    return normal, float(-normal @ centre), float(inliers.mean())
 
 
 def table_frame(normal: np.ndarray, offset: float) -> np.ndarray:

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 SQUARE3 = np.ones((3, 3), np.uint8)
+SQUARE5 = np.ones((5, 5), np.uint8)
 #: The table colour model is fitted on every 4th plane inlier, trimmed at 3 sigma, 3 times.
 COLOUR_SAMPLE_STRIDE = 4
 COLOUR_TRIM_SIGMA = 3.0
@@ -53,21 +54,24 @@ class TableColour:
 
     @classmethod
     def fit(cls, colour: np.ndarray, table: np.ndarray) -> TableColour | None:
-        """From the (H, W, 3) RGB image's pixels where `table` is set (every 4th row and
-        column of them); None if too few."""
-        step = COLOUR_SAMPLE_STRIDE
-        rgb = np.ascontiguousarray(colour[::step, ::step][table[::step, ::step]])
-        if len(rgb) < MIN_TABLE_PIXELS // step**2:
+        """From the RGB pixels of `colour` (every `COLOUR_SAMPLE_STRIDE`-th row and column of
+        the image) where `table` is set; None if too few."""
+        rgb = np.ascontiguousarray(colour)[table]  # a strided image's gather: 3x slower
+        if len(rgb) < MIN_TABLE_PIXELS // COLOUR_SAMPLE_STRIDE**2:
             return None
-        samples = cv2.cvtColor(rgb[None], cv2.COLOR_RGB2LAB)[0, :, 1:].astype(np.float32)
-        keep = np.ones(len(samples), bool)
-        for _ in range(3):
-            mean = samples[keep].mean(axis=0)
-            inverse = np.linalg.inv(np.cov(samples[keep].T) + np.eye(2))
-            keep = _mahalanobis2(samples, mean, inverse) < COLOUR_TRIM_SIGMA**2
+        lab = cv2.cvtColor(rgb[None], cv2.COLOR_RGB2LAB)[0]
+        a, b = (np.ascontiguousarray(lab[:, i], dtype=np.float64) for i in (1, 2))
+        keep = np.ones(len(a), bool)
+        for _ in range(3):  # the mean and covariance of the kept samples, then trim
+            ka, kb = a[keep], b[keep]
+            mean = np.array([ka.mean(), kb.mean()])
+            da, db = ka - mean[0], kb - mean[1]
+            cov = np.array([[da @ da, da @ db], [da @ db, db @ db]]) / max(len(ka) - 1, 1)
+            inverse = np.linalg.inv(cov + np.eye(2))
+            keep = _mahalanobis2_ab(a, b, mean, inverse) < COLOUR_TRIM_SIGMA**2
             if keep.sum() < 10:
                 return None
-        return cls(mean, inverse)
+        return cls(mean.astype(np.float32), inverse.astype(np.float32))
 
     def sigmas(self, colour: np.ndarray) -> np.ndarray:
         """How many sigma each RGB pixel's chroma is from the table's."""
@@ -75,8 +79,21 @@ class TableColour:
         return np.sqrt(_mahalanobis2(lab[..., 1:].astype(np.float32), self.mean, self.inverse_cov))
 
 
+def as_u8(mask: np.ndarray) -> np.ndarray:
+    """A bool mask as 0/1 uint8 for OpenCV: a view when it is contiguous, else a copy."""
+    if mask.dtype == np.bool_ and mask.flags.c_contiguous:
+        return mask.view(np.uint8)
+    return mask.astype(np.uint8)
+
+
 def _mahalanobis2(x: np.ndarray, mean: np.ndarray, inverse: np.ndarray) -> np.ndarray:
-    a, b = x[..., 0] - mean[0], x[..., 1] - mean[1]
+    return _mahalanobis2_ab(x[..., 0], x[..., 1], mean, inverse)
+
+
+def _mahalanobis2_ab(
+    a: np.ndarray, b: np.ndarray, mean: np.ndarray, inverse: np.ndarray
+) -> np.ndarray:
+    a, b = a - mean[0], b - mean[1]
     return inverse[0, 0] * a * a + 2 * inverse[0, 1] * a * b + inverse[1, 1] * b * b
 
 
@@ -85,16 +102,16 @@ def object_region(
 ) -> tuple[slice, slice] | None:
     """The image rectangle around every blob of `high` of `min_pixels` or more, `margin`
     pixels wider (the rest of the work is done in it); None if there is no such blob."""
-    count, _, stats, _ = cv2.connectedComponentsWithStats(high.astype(np.uint8), connectivity=8)
-    blobs = stats[1:][stats[1:, cv2.CC_STAT_AREA] >= min_pixels]
-    if len(blobs) == 0:
+    count, labels = cv2.connectedComponents(as_u8(high), connectivity=8)
+    blobs = np.bincount(labels.ravel(), minlength=count) >= min_pixels  # (with stats: slower)
+    blobs[0] = False
+    if not blobs.any():
         return None
-    c0 = int(blobs[:, cv2.CC_STAT_LEFT].min()) - margin
-    r0 = int(blobs[:, cv2.CC_STAT_TOP].min()) - margin
-    c1 = int((blobs[:, cv2.CC_STAT_LEFT] + blobs[:, cv2.CC_STAT_WIDTH]).max()) + margin
-    r1 = int((blobs[:, cv2.CC_STAT_TOP] + blobs[:, cv2.CC_STAT_HEIGHT]).max()) + margin
+    kept = blobs[labels]
+    rows, cols = np.flatnonzero(kept.any(axis=1)), np.flatnonzero(kept.any(axis=0))
     height, width = high.shape
-    return slice(max(r0, 0), min(r1, height)), slice(max(c0, 0), min(c1, width))
+    return (slice(max(int(rows[0]) - margin, 0), min(int(rows[-1]) + 1 + margin, height)),
+            slice(max(int(cols[0]) - margin, 0), min(int(cols[-1]) + 1 + margin, width)))
 
 
 def object_pixels(
@@ -110,26 +127,26 @@ def object_pixels(
     z = np.where(valid, heights, 0.0).astype(np.float32)
     high = in_box & valid & (z > params.min_height) & (z < params.max_height)
     wall = side_walls(z, high, params)
-    seed = cv2.morphologyEx((high & ~wall).astype(np.uint8), cv2.MORPH_OPEN, SQUARE3) > 0
+    seed = cv2.morphologyEx(as_u8(high & ~wall), cv2.MORPH_OPEN, SQUARE3) > 0
     table_like = None
     if model is not None and colour is not None:
         off_table = model.sigmas(colour) > params.colour_sigma
         table_like = in_box & valid & (np.abs(z) < params.plane_distance) & ~off_table
         size = 2 * params.colour_grow_px + 1
         disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
-        near = cv2.dilate(seed.astype(np.uint8), disc) > 0
+        near = cv2.dilate(as_u8(seed), disc) > 0
         weak = in_box & ~table_like & ~wall & off_table & (near | ~valid)
         weak &= ~valid | ((z > -params.plane_distance) & (z < params.max_height))
         candidate = seed | weak
     else:
         candidate = seed | (in_box & ~valid)  # no return: maybe object, if it joins one
-    candidate = cv2.morphologyEx(candidate.astype(np.uint8), cv2.MORPH_CLOSE, SQUARE3)
-    candidate &= in_box.astype(np.uint8)
-    count, labels, _, _ = cv2.connectedComponentsWithStats(candidate, connectivity=8)
+    candidate = cv2.morphologyEx(as_u8(candidate), cv2.MORPH_CLOSE, SQUARE3)
+    candidate &= as_u8(in_box)
+    count, labels = cv2.connectedComponents(candidate, connectivity=8)
     seeded = np.bincount(labels.ravel(), weights=seed.ravel(), minlength=count)
     keep = seeded >= MIN_SEED_PX
     keep[0] = False
-    mask = cv2.morphologyEx(keep[labels].astype(np.uint8), cv2.MORPH_OPEN, SQUARE3) > 0
+    mask = cv2.morphologyEx(as_u8(keep[labels]), cv2.MORPH_OPEN, SQUARE3) > 0
     return fill_holes(mask, table_like)
 
 
@@ -147,14 +164,15 @@ def fill_holes(mask: np.ndarray, table_like: np.ndarray | None = None) -> np.nda
     """Fill the holes of `mask` (background not connected to the border), except the holes
     that are mostly `table_like` (the table seen through the object, as between a clamp's
     jaws)."""
-    padded = np.pad(mask.astype(np.uint8), 1)
+    padded = np.zeros((mask.shape[0] + 2, mask.shape[1] + 2), np.uint8)  # np.pad: 10x slower
+    padded[1:-1, 1:-1] = mask
     cv2.floodFill(padded, None, (0, 0), 1)
     holes = padded[1:-1, 1:-1] == 0
     if table_like is None or not holes.any():
         return mask | holes
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(holes.astype(np.uint8), 4)
+    count, labels = cv2.connectedComponents(as_u8(holes), connectivity=4)
     table = np.bincount(labels.ravel(), weights=table_like.ravel(), minlength=count)
-    fill = table < 0.5 * stats[:, cv2.CC_STAT_AREA]
+    fill = table < 0.5 * np.bincount(labels.ravel(), minlength=count)
     fill[0] = False
     return mask | fill[labels]
 
@@ -169,13 +187,13 @@ def split_instances(
     """(H, W) int32 labels 1..N of the objects in `mask` (0 elsewhere): connected parts, and
     parts that touch split where depth steps by `split_step` (and, with colour, along the
     strongest colour edges between them, by a watershed from the parts' cores)."""
-    mask8 = mask.astype(np.uint8)
+    mask8 = as_u8(mask)
     z = np.where(np.isfinite(heights) & mask, heights, 0).astype(np.float32)
     step = cv2.dilate(z, SQUARE3) - cv2.erode(np.where(mask, z, np.inf).astype(np.float32), SQUARE3)
     cores = mask & (step < params.split_step)
-    cores = cv2.erode(cores.astype(np.uint8), SQUARE3)
-    count, core_labels, stats, _ = cv2.connectedComponentsWithStats(cores, connectivity=4)
-    big = stats[:, cv2.CC_STAT_AREA] >= min_pixels
+    cores = cv2.erode(as_u8(cores), SQUARE3)
+    count, core_labels = cv2.connectedComponents(cores, connectivity=4)  # stats: 2x slower
+    big = np.bincount(core_labels.ravel(), minlength=count) >= min_pixels
     big[0] = False
     if big.sum() <= 1:  # nothing to split: connected parts as they are
         return cv2.connectedComponents(mask8, connectivity=8)[1].astype(np.int32)
@@ -197,7 +215,7 @@ def split_instances(
     # every separate piece of the mask that no core reached keeps a label of its own
     rest = mask & (labels == 0)
     if rest.any():
-        _, extra_labels = cv2.connectedComponents(rest.astype(np.uint8), connectivity=8)
+        _, extra_labels = cv2.connectedComponents(as_u8(rest), connectivity=8)
         labels[rest] = extra_labels[rest] + labels.max()
     return _absorb_small(labels, min_pixels)
 
@@ -209,11 +227,13 @@ def _absorb_small(labels: np.ndarray, min_pixels: int) -> np.ndarray:
     small = areas < min_pixels
     small[0] = False
     if small.any():
-        big = np.where(small[labels], 0, labels).astype(np.float32)
-        beside = cv2.dilate(big, np.ones((5, 5), np.uint8)).astype(np.int32)
+        kept = np.arange(len(areas), dtype=np.float32)
+        kept[small] = 0
+        beside = cv2.dilate(kept[labels], SQUARE5).astype(np.int32)
         labels = np.where(small[labels], beside, labels)
-    present = np.unique(labels)
-    present = present[present > 0]
-    renumber = np.zeros(int(labels.max()) + 1, np.int32)
-    renumber[present] = np.arange(1, len(present) + 1)
+        areas = np.bincount(labels.ravel(), minlength=len(areas))
+    present = areas > 0
+    present[0] = False
+    renumber = np.zeros(len(areas), np.int32)
+    renumber[present] = np.arange(1, int(present.sum()) + 1)
     return renumber[labels]
