@@ -78,6 +78,14 @@ class TableColour:
         lab = cv2.cvtColor(np.ascontiguousarray(colour), cv2.COLOR_RGB2LAB)
         return np.sqrt(_mahalanobis2(lab[..., 1:].astype(np.float32), self.mean, self.inverse_cov))
 
+    def unlike(self, rgb: np.ndarray, sigma: float) -> np.ndarray:
+        """Whether each pixel of `rgb` ((..., 3) uint8) is over `sigma` sigma from the table's
+        chroma."""
+        flat = np.ascontiguousarray(rgb.reshape(1, -1, 3))
+        lab = cv2.cvtColor(flat, cv2.COLOR_RGB2LAB)[0, :, 1:].astype(np.float32)
+        distance = np.sqrt(_mahalanobis2(lab, self.mean, self.inverse_cov))
+        return (distance > sigma).reshape(rgb.shape[:-1])
+
 
 def as_u8(mask: np.ndarray) -> np.ndarray:
     """A bool mask as 0/1 uint8 for OpenCV: a view when it is contiguous, else a copy."""
@@ -124,19 +132,21 @@ def object_pixels(
     """(H, W) bool: the pixels of any object. `heights` is the table-frame z of each pixel
     (NaN: no depth); `colour` the registered RGB image, `model` its table's colour."""
     valid = np.isfinite(heights)
-    z = np.where(valid, heights, 0.0).astype(np.float32)
+    z = np.where(valid, heights, 0.0).astype(np.float32, copy=False)
     high = in_box & valid & (z > params.min_height) & (z < params.max_height)
     wall = side_walls(z, high, params)
     seed = cv2.morphologyEx(as_u8(high & ~wall), cv2.MORPH_OPEN, SQUARE3) > 0
-    table_like = None
-    if model is not None and colour is not None:
-        off_table = model.sigmas(colour) > params.colour_sigma
-        table_like = in_box & valid & (np.abs(z) < params.plane_distance) & ~off_table
+    use_colour = model is not None and colour is not None
+    if use_colour:
         size = 2 * params.colour_grow_px + 1
         disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
         near = cv2.dilate(as_u8(seed), disc) > 0
-        weak = in_box & ~table_like & ~wall & off_table & (near | ~valid)
-        weak &= ~valid | ((z > -params.plane_distance) & (z < params.max_height))
+        # the colour is only needed next to what depth found, where there is no depth, and in
+        # the holes: not over the whole table, nor on what depth found
+        asked = in_box & ~wall & ~seed & (near | ~valid)
+        off_table = np.zeros_like(asked)
+        off_table[asked] = model.unlike(colour[asked], params.colour_sigma)
+        weak = off_table & (~valid | ((z > -params.plane_distance) & (z < params.max_height)))
         candidate = seed | weak
     else:
         candidate = seed | (in_box & ~valid)  # no return: maybe object, if it joins one
@@ -147,34 +157,49 @@ def object_pixels(
     keep = seeded >= MIN_SEED_PX
     keep[0] = False
     mask = cv2.morphologyEx(as_u8(keep[labels]), cv2.MORPH_OPEN, SQUARE3) > 0
-    return fill_holes(mask, table_like)
+    holes = holes_of(mask)
+    if not use_colour or not holes.any():
+        return mask | holes
+    unasked = holes & ~asked
+    off_table[unasked] = model.unlike(colour[unasked], params.colour_sigma)
+    table_like = in_box & valid & (np.abs(z) < params.plane_distance) & ~off_table
+    return fill_holes(mask, table_like, holes)
 
 
 def side_walls(z: np.ndarray, on: np.ndarray, params: SegmentationParams) -> np.ndarray:
     """Pixels on a ramp steeper than `wall_step` per pixel, below `wall_fraction` of the local
     top: side walls and mixed edge pixels, not the silhouette from above."""
-    h = np.where(on, z, 0).astype(np.float32)
-    low = cv2.erode(np.where(on, h, np.inf).astype(np.float32), SQUARE3)
+    h = np.where(on, z, 0).astype(np.float32, copy=False)
+    low = cv2.erode(np.where(on, h, np.inf).astype(np.float32, copy=False), SQUARE3)
     step = cv2.dilate(h, SQUARE3) - low
     top = cv2.dilate(h, np.ones((5, 5), np.uint8))
     return on & (step > params.wall_step) & (h < params.wall_fraction * top)
 
 
-def fill_holes(mask: np.ndarray, table_like: np.ndarray | None = None) -> np.ndarray:
-    """Fill the holes of `mask` (background not connected to the border), except the holes
-    that are mostly `table_like` (the table seen through the object, as between a clamp's
-    jaws)."""
+def holes_of(mask: np.ndarray) -> np.ndarray:
+    """The background of `mask` not connected to its border."""
     padded = np.zeros((mask.shape[0] + 2, mask.shape[1] + 2), np.uint8)  # np.pad: 10x slower
     padded[1:-1, 1:-1] = mask
     cv2.floodFill(padded, None, (0, 0), 1)
-    holes = padded[1:-1, 1:-1] == 0
+    return padded[1:-1, 1:-1] == 0
+
+
+def fill_holes(
+    mask: np.ndarray, table_like: np.ndarray | None = None, holes: np.ndarray | None = None
+) -> np.ndarray:
+    """Fill the holes of `mask` (background not connected to the border), except the holes
+    that are mostly `table_like` (the table seen through the object, as between a clamp's
+    jaws). `holes`: `holes_of(mask)`, if known."""
+    holes = holes_of(mask) if holes is None else holes
     if table_like is None or not holes.any():
         return mask | holes
     count, labels = cv2.connectedComponents(as_u8(holes), connectivity=4)
-    table = np.bincount(labels.ravel(), weights=table_like.ravel(), minlength=count)
-    fill = table < 0.5 * np.bincount(labels.ravel(), minlength=count)
-    fill[0] = False
-    return mask | fill[labels]
+    hole = labels[holes]  # each hole pixel's hole: counted there only, not over the image
+    table = np.bincount(hole, weights=table_like[holes], minlength=count)
+    fill = table < 0.5 * np.bincount(hole, minlength=count)
+    filled = mask.copy()
+    filled[holes] = fill[hole]
+    return filled
 
 
 def split_instances(
@@ -188,8 +213,9 @@ def split_instances(
     parts that touch split where depth steps by `split_step` (and, with colour, along the
     strongest colour edges between them, by a watershed from the parts' cores)."""
     mask8 = as_u8(mask)
-    z = np.where(np.isfinite(heights) & mask, heights, 0).astype(np.float32)
-    step = cv2.dilate(z, SQUARE3) - cv2.erode(np.where(mask, z, np.inf).astype(np.float32), SQUARE3)
+    z = np.where(np.isfinite(heights) & mask, heights, 0).astype(np.float32, copy=False)
+    low = np.where(mask, z, np.inf).astype(np.float32, copy=False)
+    step = cv2.dilate(z, SQUARE3) - cv2.erode(low, SQUARE3)
     cores = mask & (step < params.split_step)
     cores = cv2.erode(as_u8(cores), SQUARE3)
     count, core_labels = cv2.connectedComponents(cores, connectivity=4)  # stats: 2x slower
@@ -230,9 +256,8 @@ def _absorb_small(labels: np.ndarray, min_pixels: int) -> np.ndarray:
         kept = np.arange(len(areas), dtype=np.float32)
         kept[small] = 0
         beside = cv2.dilate(kept[labels], SQUARE5).astype(np.int32)
-        labels = np.where(small[labels], beside, labels)
-        areas = np.bincount(labels.ravel(), minlength=len(areas))
-    present = areas > 0
+        labels = np.where(small[labels], beside, labels)  # beside: a kept label or none
+    present = (areas > 0) & ~small
     present[0] = False
     renumber = np.zeros(len(areas), np.int32)
     renumber[present] = np.arange(1, int(present.sum()) + 1)
