@@ -205,19 +205,25 @@ def perceive_objects(
     frame = _FramePoints(z.ravel(), cells, _counts(cells, config), region, depth.shape, config,
                          T_world_table)  # fmt: skip
     objects: list[Perception] = []
+    pixels_of: dict[int, np.ndarray] = {}  # each object's pixels (`frame.pixel_index`)
     r0, c0 = region[0].start, region[1].start
     for label, box in enumerate(ndimage.find_objects(crop_labels), start=1):
         if box is None:
             continue
         where = (slice(r0 + box[0].start, r0 + box[0].stop),
                  slice(c0 + box[1].start, c0 + box[1].stop))  # fmt: skip
-        found = _one_object(crop_labels[box] == label, where, frame)
+        pixels = crop_labels[box] == label
+        mask_image = np.zeros(depth.shape, np.uint8)
+        mask_image[where] = pixels * np.uint8(255)
+        index = frame.pixel_index(pixels, where)
+        found = _one_object(index, mask_image, frame)
         if found is not None:
             found.stats["plane_inlier_fraction"] = inlier_fraction
             objects.append(found)
+            pixels_of[id(found)] = index
     if not objects:
         raise _nothing_there(config)
-    objects = _join_parts(objects, frame)
+    objects = _join_parts(objects, pixels_of, frame)
     objects.sort(key=lambda o: -o.area_m2)
     for index, found in enumerate(objects):
         found.index = index
@@ -356,8 +362,7 @@ def _first_look(
         if colour is not None:
             table = in_box & (np.abs(z) < config.plane_distance / 2)
             step = COLOUR_SAMPLE_STRIDE // COARSE_STRIDE
-            model = TableColour.fit(colour[:: COLOUR_SAMPLE_STRIDE, :: COLOUR_SAMPLE_STRIDE],
-                                    table[::step, ::step])  # fmt: skip
+            model = TableColour.fit(colour, table[::step, ::step])
     coarse = object_region(
         high, -(-MIN_SEED_PX // COARSE_STRIDE**2), -(-REGION_MARGIN_PX // COARSE_STRIDE)
     )
@@ -402,13 +407,11 @@ class _FramePoints:
         return (rows + r0) * width + cols + c0
 
 
-def _one_object(
-    pixels: np.ndarray, where: tuple[slice, slice], frame: _FramePoints
-) -> Perception | None:
-    """One instance's masks and pose from its image pixels (`pixels` over the image rectangle
-    `where`); None for a speck."""
+def _one_object(index: np.ndarray, mask_image: np.ndarray, frame: _FramePoints
+                ) -> Perception | None:
+    """One instance's masks and pose from its image pixels (`index` in `frame.region`, and
+    `mask_image`, the same as an image); None for a speck."""
     config = frame.config
-    index = frame.pixel_index(pixels, where)
     index = index[frame.cells[index] >= 0]
     if len(index) == 0:
         return None
@@ -428,8 +431,6 @@ def _one_object(
                                config.centre)  # fmt: skip
     z = frame.heights[index]
     above = z > config.min_height
-    mask_image = np.zeros(frame.shape, np.uint8)
-    mask_image[where] = pixels * np.uint8(255)
     return Perception(
         mask_topdown=mask,
         mask_image=mask_image,
@@ -445,9 +446,12 @@ def _one_object(
     )
 
 
-def _join_parts(objects: list[Perception], frame: _FramePoints) -> list[Perception]:
+def _join_parts(
+    objects: list[Perception], pixels_of: dict[int, np.ndarray], frame: _FramePoints
+) -> list[Perception]:
     """Join the pieces that lie within `join_gap` of a larger object (a handle that depth broke
-    off), largest first; the rest are objects of their own."""
+    off), largest first; the rest are objects of their own. `pixels_of`: each object's pixels
+    by `id`."""
     config = frame.config
     gap_px = config.join_gap / config.metres_per_pixel
     objects = sorted(objects, key=lambda o: -o.area_m2)
@@ -456,21 +460,28 @@ def _join_parts(objects: list[Perception], frame: _FramePoints) -> list[Percepti
         host = None
         small = piece.area_m2 < config.join_max_area  # else an object of its own
         for position, big in enumerate(kept if small else []):
-            if big.area_m2 <= piece.area_m2:
-                continue
-            distance = cv2.distanceTransform(1 - big.mask_topdown, cv2.DIST_L2, 5)
-            if distance[piece.mask_topdown > 0].min() <= gap_px:
+            if big.area_m2 > piece.area_m2 and _gap_px(big, piece) <= gap_px:
                 host = position
                 break
         if host is None:
             kept.append(piece)
             continue
-        joined = (kept[host].mask_image | piece.mask_image)[frame.region] > 0
-        whole = _one_object(joined, frame.region, frame)
+        index = np.concatenate([pixels_of[id(kept[host])], pixels_of[id(piece)]])
+        whole = _one_object(index, kept[host].mask_image | piece.mask_image, frame)
         if whole is not None:
             whole.stats = {**kept[host].stats, **whole.stats}
+            pixels_of[id(whole)] = index
             kept[host] = whole
     return kept
+
+
+def _gap_px(big: Perception, piece: Perception) -> float:
+    """The distance (top-down cells) from `piece` to `big`, in the box around both (where the
+    distance transform is the same as on the whole grid, and a tenth of the work)."""
+    x, y, w, h = cv2.boundingRect(big.mask_topdown | piece.mask_topdown)
+    box = (slice(y, y + h), slice(x, x + w))
+    distance = cv2.distanceTransform(1 - big.mask_topdown[box], cv2.DIST_L2, 5)
+    return float(distance[piece.mask_topdown[box] > 0].min())
 
 
 #: The table may tilt this much from the world's horizontal (the world is the robot's base).

@@ -121,9 +121,9 @@ def _ray_planes(intrinsics: Intrinsics, stride: int = 1) -> tuple[np.ndarray, np
 def fit_plane(
     points: np.ndarray,
     distance: float = 0.004,
-    samples: int = 6000,
+    samples: int = 3000,
     seed: int = 0,
-    ransac_samples: int = 1500,
+    ransac_samples: int = 1000,
 ) -> tuple[np.ndarray, float, float]:
     """The dominant plane n.p + d = 0 (n pointing to +z) and its inlier fraction.
 

@@ -15,6 +15,7 @@ from typing import Protocol
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 SQUARE3 = np.ones((3, 3), np.uint8)
 SQUARE5 = np.ones((5, 5), np.uint8)
@@ -54,9 +55,10 @@ class TableColour:
 
     @classmethod
     def fit(cls, colour: np.ndarray, table: np.ndarray) -> TableColour | None:
-        """From the RGB pixels of `colour` (every `COLOUR_SAMPLE_STRIDE`-th row and column of
-        the image) where `table` is set; None if too few."""
-        rgb = np.ascontiguousarray(colour)[table]  # a strided image's gather: 3x slower
+        """From the (H, W, 3) RGB image's pixels where `table`, a mask over every
+        `COLOUR_SAMPLE_STRIDE`-th row and column of it, is set; None if too few."""
+        rows, cols = np.nonzero(table)
+        rgb = colour[rows * COLOUR_SAMPLE_STRIDE, cols * COLOUR_SAMPLE_STRIDE]
         if len(rgb) < MIN_TABLE_PIXELS // COLOUR_SAMPLE_STRIDE**2:
             return None
         lab = cv2.cvtColor(rgb[None], cv2.COLOR_RGB2LAB)[0]
@@ -66,8 +68,9 @@ class TableColour:
             ka, kb = a[keep], b[keep]
             mean = np.array([ka.mean(), kb.mean()])
             da, db = ka - mean[0], kb - mean[1]
-            cov = np.array([[da @ da, da @ db], [da @ db, db @ db]]) / max(len(ka) - 1, 1)
-            inverse = np.linalg.inv(cov + np.eye(2))
+            n = max(len(ka) - 1, 1)
+            saa, sab, sbb = da @ da / n + 1.0, da @ db / n, db @ db / n + 1.0  # cov + I
+            inverse = np.array([[sbb, -sab], [-sab, saa]]) / (saa * sbb - sab * sab)
             keep = _mahalanobis2_ab(a, b, mean, inverse) < COLOUR_TRIM_SIGMA**2
             if keep.sum() < 10:
                 return None
@@ -110,16 +113,17 @@ def object_region(
 ) -> tuple[slice, slice] | None:
     """The image rectangle around every blob of `high` of `min_pixels` or more, `margin`
     pixels wider (the rest of the work is done in it); None if there is no such blob."""
-    count, labels = cv2.connectedComponents(as_u8(high), connectivity=8)
-    blobs = np.bincount(labels.ravel(), minlength=count) >= min_pixels  # (with stats: slower)
-    blobs[0] = False
-    if not blobs.any():
+    count, labels = cv2.connectedComponents(as_u8(high), connectivity=8)  # stats: slower
+    areas = np.bincount(labels.ravel(), minlength=count)
+    boxes = [box for box, area in zip(ndimage.find_objects(labels), areas[1:], strict=True)
+             if area >= min_pixels]  # fmt: skip
+    if not boxes:
         return None
-    kept = blobs[labels]
-    rows, cols = np.flatnonzero(kept.any(axis=1)), np.flatnonzero(kept.any(axis=0))
     height, width = high.shape
-    return (slice(max(int(rows[0]) - margin, 0), min(int(rows[-1]) + 1 + margin, height)),
-            slice(max(int(cols[0]) - margin, 0), min(int(cols[-1]) + 1 + margin, width)))
+    r0, r1 = min(b[0].start for b in boxes), max(b[0].stop for b in boxes)
+    c0, c1 = min(b[1].start for b in boxes), max(b[1].stop for b in boxes)
+    return (slice(max(r0 - margin, 0), min(r1 + margin, height)),
+            slice(max(c0 - margin, 0), min(c1 + margin, width)))
 
 
 def object_pixels(
