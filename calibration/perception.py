@@ -199,7 +199,7 @@ def perceive_objects(
     pixels = object_pixels(z, in_view, crop, model, config)
     min_pixels = _image_min_pixels(depth[region], pixels, intrinsics, config.min_area)
     crop_labels = split_instances(pixels, z, crop, config, min_pixels)
-    cells = np.full(z.size, -1, np.int64)
+    cells = np.full(z.size, -1, np.int32)
     inside = np.flatnonzero(in_box)
     cells[inside] = _flat_cells(x.ravel()[inside], y.ravel()[inside], config)
     frame = _FramePoints(z.ravel(), cells, _counts(cells, config), region, depth.shape, config,
@@ -417,7 +417,7 @@ def _one_object(index: np.ndarray, mask_image: np.ndarray, frame: _FramePoints
         return None
     cells = frame.cells[index]
     # the object's own box of the grid (3 cells wider): a tenth of the work
-    rows, cols = cells // config.size, cells % config.size
+    rows, cols = np.divmod(cells, config.size)
     r0, c0 = max(int(rows.min()) - 3, 0), max(int(cols.min()) - 3, 0)
     box = (slice(r0, min(int(rows.max()) + 4, config.size)),
            slice(c0, min(int(cols.max()) + 4, config.size)))  # fmt: skip
@@ -507,10 +507,13 @@ def _flat_cells(x: np.ndarray, y: np.ndarray, config: PerceptionConfig) -> np.nd
     """row * size + col of each point's (x, y) mask cell; -1 outside the mask."""
     cx, cy = config.centre
     half, scale = config.size / 2.0, 1.0 / config.metres_per_pixel
-    col = np.floor((x - np.float32(cx)) * np.float32(scale) + np.float32(half)).astype(np.int64)
-    row = np.floor((np.float32(cy) - y) * np.float32(scale) + np.float32(half)).astype(np.int64)
+    col = np.floor((x - np.float32(cx)) * np.float32(scale) + np.float32(half)).astype(np.int32)
+    row = np.floor((np.float32(cy) - y) * np.float32(scale) + np.float32(half)).astype(np.int32)
     ok = (col >= 0) & (col < config.size) & (row >= 0) & (row < config.size)
-    return np.where(ok, row * config.size + col, -1)
+    row *= config.size
+    row += col
+    row[~ok] = -1
+    return row
 
 
 def _counts(flat: np.ndarray, config: PerceptionConfig) -> np.ndarray:
@@ -542,7 +545,7 @@ def _clean(raw: np.ndarray, config: PerceptionConfig) -> np.ndarray | None:
     blobs[0] = False
     if not blobs.any():
         return None
-    body = blobs.astype(np.uint8)[labels]
+    body = np.take(blobs.astype(np.uint8), labels)
     body = cv2.morphologyEx(body, cv2.MORPH_CLOSE, _CROSS3)
     return fill_holes(body > 0).astype(np.uint8)
 
