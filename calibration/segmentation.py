@@ -15,7 +15,6 @@ from typing import Protocol
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 SQUARE3 = np.ones((3, 3), np.uint8)
 SQUARE5 = np.ones((5, 5), np.uint8)
@@ -113,17 +112,15 @@ def object_region(
 ) -> tuple[slice, slice] | None:
     """The image rectangle around every blob of `high` of `min_pixels` or more, `margin`
     pixels wider (the rest of the work is done in it); None if there is no such blob."""
-    count, labels = cv2.connectedComponents(as_u8(high), connectivity=8)  # stats: slower
-    areas = np.bincount(labels.ravel(), minlength=count)
-    boxes = [box for box, area in zip(ndimage.find_objects(labels), areas[1:], strict=True)
-             if area >= min_pixels]  # fmt: skip
-    if not boxes:
+    _, _, stats, _ = cv2.connectedComponentsWithStats(as_u8(high), connectivity=8)
+    blobs = stats[1:][stats[1:, cv2.CC_STAT_AREA] >= min_pixels]
+    if len(blobs) == 0:
         return None
+    left, top = blobs[:, cv2.CC_STAT_LEFT], blobs[:, cv2.CC_STAT_TOP]
+    right, bottom = left + blobs[:, cv2.CC_STAT_WIDTH], top + blobs[:, cv2.CC_STAT_HEIGHT]
     height, width = high.shape
-    r0, r1 = min(b[0].start for b in boxes), max(b[0].stop for b in boxes)
-    c0, c1 = min(b[1].start for b in boxes), max(b[1].stop for b in boxes)
-    return (slice(max(r0 - margin, 0), min(r1 + margin, height)),
-            slice(max(c0 - margin, 0), min(c1 + margin, width)))
+    return (slice(max(int(top.min()) - margin, 0), min(int(bottom.max()) + margin, height)),
+            slice(max(int(left.min()) - margin, 0), min(int(right.max()) + margin, width)))
 
 
 def object_pixels(
