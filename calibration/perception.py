@@ -14,7 +14,14 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
-from calibration.pointcloud import check_depth, dense_planes, dense_points, fit_plane, table_frame
+from calibration.pointcloud import (
+    check_depth,
+    dense_planes,
+    dense_points,
+    fit_plane,
+    percentile,
+    table_frame,
+)
 from calibration.segmentation import (
     COLOUR_SAMPLE_STRIDE,
     MIN_SEED_PX,
@@ -380,7 +387,7 @@ def _image_min_pixels(depth: np.ndarray, pixels: np.ndarray, intrinsics: Intrins
     """About how many image pixels `area` (m²) covers at the objects' distance."""
     returns = depth[pixels]
     returns = returns[np.isfinite(returns) & (returns > 0)]  # no-return pixels are kept too
-    distance = float(np.median(returns)) if len(returns) else 1.0
+    distance = percentile(returns, 50) if len(returns) else 1.0
     return max(4, int(area / (distance / intrinsics.fx) / (distance / intrinsics.fy)))
 
 
@@ -437,7 +444,7 @@ def _one_object(index: np.ndarray, mask_image: np.ndarray, frame: _FramePoints
         pose=pose,
         area_m2=float(len(rows) * config.metres_per_pixel**2),
         extent_m=extent,
-        height_m=_percentile(z[above] if above.any() else z, TOP_PERCENTILE),
+        height_m=percentile(z[above] if above.any() else z, TOP_PERCENTILE),
         T_world_table=frame.T_world_table,
         centre=config.centre,
         metres_per_pixel=config.metres_per_pixel,
@@ -548,15 +555,6 @@ def _clean(raw: np.ndarray, config: PerceptionConfig) -> np.ndarray | None:
     body = np.take(blobs.astype(np.uint8), labels)
     body = cv2.morphologyEx(body, cv2.MORPH_CLOSE, _CROSS3)
     return fill_holes(body > 0).astype(np.uint8)
-
-
-def _percentile(values: np.ndarray, q: float) -> float:
-    """np.percentile's (linear) `q`-th percentile, by a partial sort."""
-    position = q / 100 * (len(values) - 1)
-    low = int(math.floor(position))
-    high = min(low + 1, len(values) - 1)
-    part = np.partition(values, (low, high))
-    return float(part[low] + (part[high] - part[low]) * (position - low))
 
 
 def _touches_edge(

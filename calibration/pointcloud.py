@@ -6,6 +6,7 @@ is open3d's RANSAC (`segment_plane`) on a subsample, refined by least squares on
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import cv2
@@ -68,12 +69,22 @@ def check_depth(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
         raise InvalidInputError(
             f"the depth frame is empty: {valid.mean() * 100:.1f}% of its pixels are finite and > 0"
         )
-    median = float(np.median(sample[::2, ::2][valid[::2, ::2]]))
+    median = percentile(sample[::2, ::2][valid[::2, ::2]], 50)
     if median > 20.0:
         raise InvalidInputError(
             f"depth values look like millimetres (median {median:.0f}); give metres"
         )
     return depth
+
+
+def percentile(values: np.ndarray, q: float) -> float:
+    """np.percentile's (linear) `q`-th percentile of a 1-D array, by a partial sort (np.median
+    and np.percentile: 2-3x slower on small arrays)."""
+    position = q / 100 * (len(values) - 1)
+    low = int(math.floor(position))
+    high = min(low + 1, len(values) - 1)
+    part = np.partition(values, (low, high))
+    return float(part[low] + (part[high] - part[low]) * (position - low))
 
 
 def dense_points(
@@ -94,7 +105,7 @@ def dense_planes(
     of those pixels only, if given), each a float32 array; NaN where there is no depth."""
     rx, ry = (plane[window] for plane in _ray_planes(intrinsics, stride))
     z = depth[::stride, ::stride][window]
-    z = np.where(np.isfinite(z) & (z > 0), z, np.nan).astype(np.float32)
+    z = np.where(np.isfinite(z) & (z > 0), z, np.float32(np.nan)).astype(np.float32, copy=False)
     R = T_frame_camera[:3, :3].astype(np.float32)
     t = T_frame_camera[:3, 3].astype(np.float32)
     planes = []
