@@ -356,3 +356,34 @@ def test_an_object_with_a_hole_without_depth_returns_is_perceived(missing):
     found = perceive(depth, K, T, PerceptionConfig((-0.25, 0.25, -0.2, 0.2)))
     side = 60 * 0.48 / 525.0  # 60 px at 0.48 m: 5.5 cm, the hole filled
     assert found.area_m2 == pytest.approx(side * side, rel=0.15)
+
+
+def test_the_fast_paths_give_what_the_plain_ones_do():
+    """The shortcuts taken for speed: the colour test on chosen pixels, the partial-sort
+    percentile, back-projection of a window, the coarse rectangle around the objects."""
+    from calibration.pointcloud import dense_planes, percentile
+    from calibration.segmentation import TableColour, object_region
+
+    rng = np.random.default_rng(4)
+    rgb = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    model = TableColour(np.array([125.0, 140.0], np.float32),
+                        np.array([[0.02, 0.004], [0.004, 0.01]], np.float32))  # fmt: skip
+    for sigma in (1.0, 3.0, 16.0):
+        assert np.array_equal(model.unlike(rgb, sigma), model.sigmas(rgb) > sigma)
+    values = rng.normal(size=997).astype(np.float32)
+    for q in (0.0, 50.0, 99.0, 100.0):
+        assert percentile(values, q) == pytest.approx(float(np.percentile(values, q)), abs=1e-6)
+    depth = rng.uniform(0.5, 1.0, (480, 640)).astype(np.float32)
+    depth[::7, ::5] = 0.0  # no return: NaN in every plane
+    T = np.eye(4)
+    T[:3, 3] = [0.1, -0.2, 0.3]
+    window = (slice(100, 220), slice(30, 333))
+    for whole, part in zip(dense_planes(depth, K, T), dense_planes(depth, K, T, window=window),
+                           strict=True):  # fmt: skip
+        np.testing.assert_array_equal(whole[window], part)
+    high = np.zeros((240, 320), bool)
+    high[50:60, 100:104] = True  # 40 samples: an object
+    high[200, 10] = high[5, 300] = True  # specks: not
+    rows, cols = object_region(high, 8, 6)
+    assert (rows.start, rows.stop, cols.start, cols.stop) == (44, 66, 94, 110)
+    assert object_region(np.zeros_like(high), 8, 6) is None
