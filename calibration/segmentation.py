@@ -83,6 +83,8 @@ class TableColour:
     def unlike(self, rgb: np.ndarray, sigma: float) -> np.ndarray:
         """Whether each pixel of `rgb` ((..., 3) uint8) is over `sigma` sigma from the table's
         chroma."""
+        if rgb.size == 0:  # OpenCV refuses an empty image
+            return np.zeros(rgb.shape[:-1], bool)
         flat = np.ascontiguousarray(rgb.reshape(1, -1, 3))
         lab = cv2.cvtColor(flat, cv2.COLOR_RGB2LAB)[0, :, 1:].astype(np.float32)
         distance = np.sqrt(_mahalanobis2(lab, self.mean, self.inverse_cov))

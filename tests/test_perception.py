@@ -348,6 +348,21 @@ def test_colour_keeps_holes_of_table_and_pixels_without_depth_and_leaves_shadows
     assert depth_only[hole].mean() > 0.9  # without colour a hole cannot be told from a gap
 
 
+def test_a_small_hole_showing_the_table_stays_a_hole():
+    """A 4 px hole inside a red object showing the green table at table depth: every hole pixel
+    lies next to what depth found, so its colour was asked for already (with nothing left to
+    ask, the colour test once crashed), and it stays a hole."""
+    depth, T = flat_scene([(200, 260, 300, 360)])
+    hole = (slice(228, 232), slice(328, 332))
+    depth[hole] = 0.5  # the table
+    colour = np.empty((480, 640, 3), np.uint8)
+    colour[:] = (120, 220, 40)
+    colour[200:260, 300:360] = (200, 40, 40)
+    colour[hole] = (120, 220, 40)
+    seen = perceive(depth, K, T, PerceptionConfig((-0.25, 0.25, -0.2, 0.2)), colour=colour)
+    assert not seen.mask_image[hole].any() and seen.mask_image[215:225, 315:345].all()
+
+
 @pytest.mark.parametrize("missing", [np.nan, 0.0])
 def test_an_object_with_a_hole_without_depth_returns_is_perceived(missing):
     """NaN (as converted frames have) or 0 (as a RealSense reports) inside an object: no crash."""
@@ -370,6 +385,8 @@ def test_the_fast_paths_give_what_the_plain_ones_do():
                         np.array([[0.02, 0.004], [0.004, 0.01]], np.float32))  # fmt: skip
     for sigma in (1.0, 3.0, 16.0):
         assert np.array_equal(model.unlike(rgb, sigma), model.sigmas(rgb) > sigma)
+    assert model.unlike(rgb[:0, :0], 3.0).shape == (0, 0)  # no pixel asked about
+    assert model.unlike(rgb.reshape(-1, 3)[:0], 3.0).shape == (0,)
     values = rng.normal(size=997).astype(np.float32)
     for q in (0.0, 50.0, 99.0, 100.0):
         assert percentile(values, q) == pytest.approx(float(np.percentile(values, q)), abs=1e-6)
