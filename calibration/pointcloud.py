@@ -69,7 +69,8 @@ def check_depth(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
         raise InvalidInputError(
             f"the depth frame is empty: {valid.mean() * 100:.1f}% of its pixels are finite and > 0"
         )
-    median = percentile(sample[::2, ::2][valid[::2, ::2]], 50)
+    returns = sample[::2, ::2][valid[::2, ::2]]
+    median = percentile(returns if len(returns) else sample[valid], 50)
     if median > 20.0:
         raise InvalidInputError(
             f"depth values look like millimetres (median {median:.0f}); give metres"
@@ -80,6 +81,8 @@ def check_depth(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
 def percentile(values: np.ndarray, q: float) -> float:
     """np.percentile's (linear) `q`-th percentile of a 1-D array, by a partial sort (np.median
     and np.percentile: 2-3x slower on small arrays)."""
+    if len(values) == 0:
+        raise ValueError("no values to take a percentile of")
     position = q / 100 * (len(values) - 1)
     low = int(math.floor(position))
     high = min(low + 1, len(values) - 1)

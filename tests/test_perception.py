@@ -376,7 +376,7 @@ def test_an_object_with_a_hole_without_depth_returns_is_perceived(missing):
 def test_the_fast_paths_give_what_the_plain_ones_do():
     """The shortcuts taken for speed: the colour test on chosen pixels, the partial-sort
     percentile, back-projection of a window, the coarse rectangle around the objects."""
-    from calibration.pointcloud import dense_planes, percentile
+    from calibration.pointcloud import check_depth, dense_planes, percentile
     from calibration.segmentation import TableColour, object_region
 
     rng = np.random.default_rng(4)
@@ -390,6 +390,9 @@ def test_the_fast_paths_give_what_the_plain_ones_do():
     values = rng.normal(size=997).astype(np.float32)
     for q in (0.0, 50.0, 99.0, 100.0):
         assert percentile(values, q) == pytest.approx(float(np.percentile(values, q)), abs=1e-6)
+    sparse = np.zeros((480, 640), np.float32)
+    sparse[2::4, 2::4] = 0.8  # 6% of the pixels, none among every 4th row and column
+    assert check_depth(sparse, K) is not None
     depth = rng.uniform(0.5, 1.0, (480, 640)).astype(np.float32)
     depth[::7, ::5] = 0.0  # no return: NaN in every plane
     T = np.eye(4)
