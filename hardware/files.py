@@ -1,4 +1,5 @@
-"""Writing a file whole or not at all: the one atomic-write helper every layer uses.
+"""Writing a file whole or not at all: the one atomic-write helper every layer uses (and the
+one that removes a new output directory again when what fills it is refused).
 
 The data goes to a temporary file beside the target, which is then renamed onto it, so a reader
 (or a crash) never sees half a file. The file gets the mode an ordinary `open(path, "w")` would
@@ -12,8 +13,10 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +33,23 @@ def current_umask() -> int:
     mask = os.umask(0o022)  # elsewhere: swap and restore (not thread-safe, but rare)
     os.umask(mask)
     return mask
+
+
+@contextmanager
+def removed_if_new(
+    out: str | os.PathLike[str], errors: tuple[type[BaseException], ...] = (BaseException,)
+) -> Iterator[None]:
+    """A directory `out` that did not exist before the block is removed again, with whatever
+    the block put in it, when the block raises one of `errors`: a refusal leaves nothing
+    half-made (an existing directory is left as it is)."""
+    out = Path(out)
+    new = not out.exists()
+    try:
+        yield
+    except errors:
+        if new and out.is_dir():
+            shutil.rmtree(out)
+        raise
 
 
 def atomic_write(

@@ -8,15 +8,14 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hardware.errors import InvalidInputError
-from hardware.files import current_umask, strict_json
+from hardware.files import current_umask, removed_if_new, strict_json
 
 PERCEIVE_OUTPUTS = ("mask_topdown.png", "mask_image.png", "object.json", "objects.json",
                     "objects_topdown.png", "objects_image.png", "overlay.png")  # fmt: skip
@@ -41,21 +40,9 @@ def perceive_files(
     images (objects_topdown.png, objects_image.png: pixel value = the object's number); and
     overlay.png with a colour image, which is also used to find the objects. The summary and
     the chosen object's area (m²). Intrinsics come from a calibration file or from `K`."""
-    with _removed_if_refused(out):
+    with removed_if_new(out):  # a refused frame leaves no new --out behind
         return _perceive(depth_path, camera_pose, out, intrinsics_path, K, color_path,
                          workspace_box, min_height, previous, pick, largest)  # fmt: skip
-
-
-@contextmanager
-def _removed_if_refused(out: Path) -> Iterator[None]:
-    """An --out this run made is removed again, if still empty, when the frame is refused."""
-    made = not out.exists()
-    try:
-        yield
-    except BaseException:
-        if made and out.is_dir() and not any(out.iterdir()):
-            out.rmdir()
-        raise
 
 
 def _perceive(

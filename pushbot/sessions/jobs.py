@@ -4,7 +4,6 @@ recording rebuilt first, and everything closed whatever happens."""
 
 from __future__ import annotations
 
-import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import replace
@@ -15,6 +14,7 @@ import numpy as np
 
 from hardware.config import RigConfig
 from hardware.errors import ChoiceError
+from hardware.files import removed_if_new
 from pushbot.errors import ObjectUnfitError
 from pushbot.planning.rig_table import RigTable
 from pushbot.rig.build import build_rig, camera_mount, load_rig_config
@@ -46,26 +46,14 @@ def session_meta(config: RigConfig, nominal_mount: bool) -> dict[str, str]:
 
 
 @contextmanager
-def unmade_if_unfit(out: Path) -> Iterator[None]:
-    """A new session directory whose object is refused at the first look (too flat or too tall
-    for the pusher, one of several and none chosen, none at the point chosen) is removed again:
-    nothing was pushed, nothing is left half-made."""
-    new = not out.exists()
-    try:
-        yield
-    except (ObjectUnfitError, ChoiceError):
-        if new and out.is_dir():
-            shutil.rmtree(out)
-        raise
-
-
-@contextmanager
 def recorded_rig(
     config: RigConfig, out: Path, kind: str, total: int, unit: str
 ) -> Iterator[tuple[RigTable, Recorder, ProgressObserver]]:
     """The connected rig's table, the session's recording and a progress bar of `total`
     `unit`, all closed whatever happens (a new directory refused for its object: removed)."""
-    with unmade_if_unfit(out):
+    # a new directory whose object is refused at the first look (too flat or too tall for the
+    # pusher, one of several and none chosen, none at the point chosen) is removed again
+    with removed_if_new(out, (ObjectUnfitError, ChoiceError)):
         rig, table = connected_table(config)
         recorder = Recorder(out / "recording.rrd", f"{kind}-{out.name}", rig.config.safety)
         progress = ProgressObserver(total, unit)
