@@ -209,8 +209,7 @@ def perceive_objects(
     cells = np.full(z.size, -1, np.int32)
     inside = np.flatnonzero(in_box)
     cells[inside] = _flat_cells(x.ravel()[inside], y.ravel()[inside], config)
-    frame = _FramePoints(z.ravel(), cells, _counts(cells, config), region, depth.shape, config,
-                         T_world_table)  # fmt: skip
+    frame = _FramePoints(z.ravel(), cells, _counts(cells, config), region, config, T_world_table)
     objects: list[Perception] = []
     pixels_of: dict[int, np.ndarray] = {}  # each object's pixels (`frame.pixel_index`)
     r0, c0 = region[0].start, region[1].start
@@ -401,7 +400,6 @@ class _FramePoints:
     cells: np.ndarray  # (pixels in region,)
     seen: np.ndarray  # (size, size)
     region: tuple[slice, slice]
-    shape: tuple[int, int]
     config: PerceptionConfig
     T_world_table: np.ndarray
 
@@ -588,8 +586,7 @@ def _cells_pose(
     centre: tuple[float, float],
 ) -> tuple[np.ndarray, tuple[float, float]]:
     """`mask_pose` of the cells (`rows`, `cols`) of a `size`-cell mask."""
-    x = centre[0] + (cols + 0.5 - size / 2.0) * metres_per_pixel
-    y = centre[1] - (rows + 0.5 - size / 2.0) * metres_per_pixel
+    x, y = pixel_to_world(np.stack([rows, cols], 1), metres_per_pixel, size, centre).T
     mean = np.array([x.mean(), y.mean()])
     dx, dy = x - mean[0], y - mean[1]
     if len(x) > 1:

@@ -69,8 +69,7 @@ def check_depth(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
         raise InvalidInputError(
             f"the depth frame is empty: {valid.mean() * 100:.1f}% of its pixels are finite and > 0"
         )
-    returns = sample[::2, ::2][valid[::2, ::2]]
-    median = percentile(returns if len(returns) else sample[valid], 50)
+    median = percentile(sample[valid][::4], 50)  # a quarter of the returns is enough
     if median > 20.0:
         raise InvalidInputError(
             f"depth values look like millimetres (median {median:.0f}); give metres"

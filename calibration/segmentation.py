@@ -70,25 +70,24 @@ class TableColour:
             n = max(len(ka) - 1, 1)
             saa, sab, sbb = da @ da / n + 1.0, da @ db / n, db @ db / n + 1.0  # cov + I
             inverse = np.array([[sbb, -sab], [-sab, saa]]) / (saa * sbb - sab * sab)
-            keep = _mahalanobis2_ab(a, b, mean, inverse) < COLOUR_TRIM_SIGMA**2
+            keep = _mahalanobis2(a, b, mean, inverse) < COLOUR_TRIM_SIGMA**2
             if keep.sum() < 10:
                 return None
         return cls(mean.astype(np.float32), inverse.astype(np.float32))
 
-    def sigmas(self, colour: np.ndarray) -> np.ndarray:
-        """How many sigma each RGB pixel's chroma is from the table's."""
-        lab = cv2.cvtColor(np.ascontiguousarray(colour), cv2.COLOR_RGB2LAB)
-        return np.sqrt(_mahalanobis2(lab[..., 1:].astype(np.float32), self.mean, self.inverse_cov))
+    def sigmas(self, rgb: np.ndarray) -> np.ndarray:
+        """How many sigma the chroma of each pixel of `rgb` ((..., 3) uint8: an image, or the
+        pixels picked from one) is from the table's."""
+        if rgb.size == 0:  # OpenCV refuses an empty image
+            return np.zeros(rgb.shape[:-1], np.float32)
+        flat = np.ascontiguousarray(rgb.reshape(1, -1, 3))
+        lab = cv2.cvtColor(flat, cv2.COLOR_RGB2LAB)[0].astype(np.float32)
+        distance2 = _mahalanobis2(lab[:, 1], lab[:, 2], self.mean, self.inverse_cov)
+        return np.sqrt(distance2).reshape(rgb.shape[:-1])
 
     def unlike(self, rgb: np.ndarray, sigma: float) -> np.ndarray:
-        """Whether each pixel of `rgb` ((..., 3) uint8) is over `sigma` sigma from the table's
-        chroma."""
-        if rgb.size == 0:  # OpenCV refuses an empty image
-            return np.zeros(rgb.shape[:-1], bool)
-        flat = np.ascontiguousarray(rgb.reshape(1, -1, 3))
-        lab = cv2.cvtColor(flat, cv2.COLOR_RGB2LAB)[0, :, 1:].astype(np.float32)
-        distance = np.sqrt(_mahalanobis2(lab, self.mean, self.inverse_cov))
-        return (distance > sigma).reshape(rgb.shape[:-1])
+        """Whether each pixel of `rgb` is over `sigma` sigma from the table's chroma."""
+        return self.sigmas(rgb) > sigma
 
 
 def as_u8(mask: np.ndarray) -> np.ndarray:
@@ -98,13 +97,10 @@ def as_u8(mask: np.ndarray) -> np.ndarray:
     return mask.astype(np.uint8)
 
 
-def _mahalanobis2(x: np.ndarray, mean: np.ndarray, inverse: np.ndarray) -> np.ndarray:
-    return _mahalanobis2_ab(x[..., 0], x[..., 1], mean, inverse)
-
-
-def _mahalanobis2_ab(
+def _mahalanobis2(
     a: np.ndarray, b: np.ndarray, mean: np.ndarray, inverse: np.ndarray
 ) -> np.ndarray:
+    """The squared Mahalanobis distance of the chroma (`a`, `b`) from `mean`."""
     a, b = a - mean[0], b - mean[1]
     return inverse[0, 0] * a * a + 2 * inverse[0, 1] * a * b + inverse[1, 1] * b * b
 
@@ -175,7 +171,7 @@ def side_walls(z: np.ndarray, on: np.ndarray, params: SegmentationParams) -> np.
     h = np.where(on, z, 0).astype(np.float32, copy=False)
     low = cv2.erode(np.where(on, h, np.inf).astype(np.float32, copy=False), SQUARE3)
     step = cv2.dilate(h, SQUARE3) - low
-    top = cv2.dilate(h, np.ones((5, 5), np.uint8))
+    top = cv2.dilate(h, SQUARE5)
     return on & (step > params.wall_step) & (h < params.wall_fraction * top)
 
 

@@ -383,6 +383,12 @@ def test_the_fast_paths_give_what_the_plain_ones_do():
     rgb = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
     model = TableColour(np.array([125.0, 140.0], np.float32),
                         np.array([[0.02, 0.004], [0.004, 0.01]], np.float32))  # fmt: skip
+    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(float)  # the whole image, the plain way
+    d = lab[..., 1:] - model.mean
+    plain = np.sqrt(np.einsum("...i,ij,...j->...", d, model.inverse_cov.astype(float), d))
+    np.testing.assert_allclose(model.sigmas(rgb), plain, rtol=1e-4)
+    picked = rng.random(rgb.shape[:2]) < 0.3  # some pixels picked out of the image
+    np.testing.assert_array_equal(model.sigmas(rgb[picked]), model.sigmas(rgb)[picked])
     for sigma in (1.0, 3.0, 16.0):
         assert np.array_equal(model.unlike(rgb, sigma), model.sigmas(rgb) > sigma)
     assert model.unlike(rgb[:0, :0], 3.0).shape == (0, 0)  # no pixel asked about
