@@ -9,12 +9,44 @@ import stat
 import time
 from collections.abc import Callable, Iterator
 
+#: Ports handed out below the kernel's ephemeral range, so that no socket bound to port 0 and no
+#: outgoing connection is given one of them between the choice and the server's bind.
+_PORT_RANGE = (20000, 32000)
+_handed_out: set[int] = set()
 
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on right now."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+
+def _ephemeral_floor() -> int:
+    try:
+        return int(open("/proc/sys/net/ipv4/ip_local_port_range").read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 32768
+
+
+def _bindable(port: int) -> bool:
+    with socket.socket() as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the servers bind
+        try:
+            probe.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def free_port(span: int = 1) -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on, with the `span - 1` after it free too
+    (rerun's web viewer takes the next one). Chosen below the kernel's ephemeral ports, from a
+    stretch of its own for each test process, and never handed out twice in one run: the kernel
+    does not give these to anyone else between this choice and the server's bind (a port from
+    `bind(0)` it may hand to the next socket as soon as it is released)."""
+    low, high = _PORT_RANGE[0], min(_PORT_RANGE[1], _ephemeral_floor())
+    start = low + (os.getpid() * 97) % (high - low)
+    for step in range(high - low):
+        port = low + (start - low + step) % (high - low - span)
+        wanted = range(port, port + span)
+        if _handed_out.isdisjoint(wanted) and all(map(_bindable, wanted)):
+            _handed_out.update(wanted)
+            return port
+    raise RuntimeError(f"no {span} free ports in {low}..{high}")
 
 
 def wait_for(

@@ -86,6 +86,8 @@ def test_serve_prints_its_address_serves_the_page_and_stops_cleanly(tmp_path, st
     try:
         first = process.stdout.readline()
         assert first.strip() == f"pushbot UI: {operator_url('127.0.0.1', port, token)}"
+        ready = process.stdout.readline()  # printed once it waits for Ctrl-C
+        assert ready.strip() == f"sessions and recording in {tmp_path / 'serve'} (Ctrl-C to stop)"
         deadline = time.time() + 60
         while time.time() < deadline:
             try:
@@ -94,7 +96,6 @@ def test_serve_prints_its_address_serves_the_page_and_stops_cleanly(tmp_path, st
             except OSError:
                 time.sleep(0.2)
         assert b"<html" in page.lower() or b"<!doctype" in page.lower()
-        time.sleep(2)
         process.send_signal(stop)
         rest = process.communicate(timeout=60)[0]
         assert process.returncode == 0
@@ -111,14 +112,19 @@ def test_review_web_serves_reruns_viewer_for_a_recording(tmp_path):
     recorder = Recorder(tmp_path / "r.rrd", "test")
     recorder.on_message("hello")
     recorder.close()
-    port = free_port()
+    port, home = free_port(span=2), tmp_path / "home"  # a user rerun has never run for
+    home.mkdir()
     process = subprocess.Popen(
         [sys.executable, "-m", "pushbot.cli", "review", str(tmp_path / "r.rrd"), "--web",
          "--port", str(port)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env={**os.environ, "HOME": str(home), "XDG_CONFIG_HOME": str(home / ".config")},
     )  # fmt: skip
     try:
         first = process.stdout.readline()
         assert first.startswith(f"rerun web viewer: http://127.0.0.1:{port}?url=")
+        # rerun's analytics switched off by its own switch before the viewer started
+        settings = json.loads((home / ".config" / "rerun" / "analytics.json").read_text())
+        assert settings["analytics_enabled"] is False
         deadline, status = time.time() + 60, None
         while time.time() < deadline and status is None:
             try:
@@ -129,6 +135,8 @@ def test_review_web_serves_reruns_viewer_for_a_recording(tmp_path):
     finally:
         process.send_signal(signal.SIGINT)
         try:
-            process.wait(timeout=20)
+            rest = process.communicate(timeout=20)[0]
         except subprocess.TimeoutExpired:
             process.kill()
+            rest = process.communicate()[0]
+    assert "usage data" not in rest and "Welcome to Rerun" not in rest, rest  # no notice

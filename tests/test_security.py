@@ -397,7 +397,7 @@ def listening_on(process: subprocess.Popen, ports: set[int], timeout: float = 60
 @pytest.mark.parametrize("command", ["serve", "demo", "review"])
 def test_serve_demo_and_review_listen_on_loopback_only(tmp_path, recording, command) -> None:
     # default options but the port (a free one: other tests may hold 8080) and the output
-    port = free_port()
+    port = free_port(span=2 if command == "review" else 1)
     args = {
         "serve": ["serve", "--config", str(SIM), "--port", str(port), "--out", str(tmp_path / "s")],
         "demo": ["demo", "--port", str(port), "--out", str(tmp_path / "d")],
@@ -421,7 +421,7 @@ def test_a_killed_review_takes_its_rerun_viewer_along(tmp_path, recording) -> No
             return False  # reaped
         return state != "Z"
 
-    port = free_port()
+    port = free_port(span=2)
     with started(["review", str(recording), "--web", "--port", str(port)], tmp_path) as process:
         first_line(process)
         listening_on(process, {port, port + 1})
@@ -439,7 +439,7 @@ def test_a_killed_review_takes_its_rerun_viewer_along(tmp_path, recording) -> No
 
 def test_review_web_refuses_a_port_in_use_in_one_line(tmp_path, recording, capsys) -> None:
     for taken in (0, 1):  # the web viewer's port, then the next one (rerun's gRPC)
-        port = free_port()
+        port = free_port(span=2)
         with socket.socket() as holder:
             holder.bind(("127.0.0.1", port + taken))
             holder.listen()
@@ -453,7 +453,7 @@ def test_review_web_refuses_a_port_in_use_in_one_line(tmp_path, recording, capsy
 def test_the_viewer_binds_the_host_it_is_given(tmp_path, recording) -> None:
     if not socket.has_ipv6:
         pytest.skip("no IPv6 here")
-    port = free_port()
+    port = free_port(span=2)
     script = ("import sys; from pathlib import Path; from pushbot.sessions.viewer import "
               "open_viewer; open_viewer(Path(sys.argv[1]), web=True, port=int(sys.argv[2]), "
               "host='::1')")  # fmt: skip

@@ -62,6 +62,20 @@ def ended_with_parent() -> Callable[[], None] | None:
     return preexec
 
 
+def analytics_off(rerun: list[str]) -> None:
+    """Turn rerun's usage analytics off with its own switch (`rerun analytics disable`) before a
+    viewer starts, so that a lab machine sends nothing and its first run shows no notice. The
+    setting is rerun's, per user account; `rerun analytics enable` turns it back on."""
+    try:
+        subprocess.run(
+            [*rerun, "analytics", "disable"],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            timeout=30, check=False,
+        )  # fmt: skip
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise InvalidInputError(f"cannot run rerun to turn its analytics off: {exc}") from None
+
+
 def open_viewer(
     recording: Path, web: bool = False, port: int = 9090, host: str = "127.0.0.1"
 ) -> int:
@@ -84,14 +98,16 @@ def open_viewer(
         warn_off_loopback(host, "watch this recording")
         shown = url_host(host)
         proxy = urllib.parse.quote(f"rerun+http://{shown}:{grpc}/proxy", safe="")
-        print(f"rerun web viewer: http://{shown}:{port}?url={proxy} (Ctrl-C to stop)", flush=True)
+        message = f"rerun web viewer: http://{shown}:{port}?url={proxy} (Ctrl-C to stop)"
     else:
         if not has_display():
             raise InvalidInputError(
                 "no display to open rerun's native viewer on (DISPLAY and WAYLAND_DISPLAY are "
                 f"not set): serve it to a browser instead, pushbot review {recording} --web"
             )
-        print(f"opening the rerun viewer: {' '.join(viewer)}", flush=True)
+        message = f"opening the rerun viewer: {' '.join(viewer)}"
+    analytics_off(viewer[: viewer.index("--bind")])
+    print(message, flush=True)
     # its own process group, so that a Ctrl-C in the terminal reaches this process only, which
     # stops the viewer's whole group; killed, this process takes it along (ended_with_parent)
     child = subprocess.Popen(viewer, start_new_session=True, preexec_fn=ended_with_parent())

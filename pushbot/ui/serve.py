@@ -46,9 +46,12 @@ def serve(
         ui = WebUI(server, operator, token)
         operator.observer.observers.append(ui)
         print(f"pushbot UI: {operator_url(host, server.get_port(), token)}")
-        print(f"sessions and recording in {out} (Ctrl-C to stop)")
-        operator.look()
-        wait_for_interrupt()
+        try:  # from here on, Ctrl-C or SIGTERM ends it cleanly (exit 0)
+            operator.look()
+            print(f"sessions and recording in {out} (Ctrl-C to stop)", flush=True)
+            wait_for_interrupt()
+        except KeyboardInterrupt:
+            pass
         ui.close()
         operator.close()
         stop_server(server)
