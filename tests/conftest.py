@@ -11,6 +11,14 @@ from sim_backend.shapes import get_shape
 from sim_backend.simpush import GenerationPlan, generate
 
 TINY_SHAPES = ("rect_10x8", "star5_12")  # one train shape, one test shape
+SLOW_TIMEOUT_S = 900  # the per-test limit of tests marked slow (the others: pyproject's 180 s)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Slow tests get the longer time limit unless they set their own."""
+    for item in items:
+        if item.get_closest_marker("slow") and not item.get_closest_marker("timeout"):
+            item.add_marker(pytest.mark.timeout(SLOW_TIMEOUT_S))
 
 
 @pytest.fixture(scope="session")

@@ -49,6 +49,14 @@ def free_port(span: int = 1) -> int:
     raise RuntimeError(f"no {span} free ports in {low}..{high}")
 
 
+def examples(full: int) -> int:
+    """Hypothesis examples for a property test: `full` in CI (`CI` set, as `.ci/run` has it) or
+    with `PUSHBOT_FULL_EXAMPLES=1`; a tenth (at least 10) in the edit-test loop."""
+    if os.environ.get("CI") or os.environ.get("PUSHBOT_FULL_EXAMPLES"):
+        return full
+    return max(10, full // 10)
+
+
 def wait_for(
     condition: Callable[[], object],
     timeout: float = 10.0,

@@ -10,6 +10,7 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon
+from support import examples
 
 from hardware.errors import InvalidInputError
 from sim_backend.errors import InvalidPolygonError
@@ -260,7 +261,7 @@ def test_convex_split_refuses_clockwise_and_self_intersecting() -> None:
         convex_split(BOW_TIE)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(star_polygons())
 def test_convex_split_is_exact_on_random_polygons(v: np.ndarray) -> None:
     pieces = convex_split(v)
@@ -315,7 +316,7 @@ def test_rasterize_centre_argument_shifts_the_view() -> None:
 
 
 @given(star_polygons(), st.floats(-0.05, 0.05), st.floats(-0.05, 0.05), st.floats(-3.14, 3.14))
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 def test_rasterize_matches_point_in_polygon_at_pixel_centres(
     v: np.ndarray, x: float, y: float, th: float
 ) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -20,10 +21,14 @@ from sim_backend.errors import DatasetError
 
 
 @pytest.fixture(scope="module")
-def fitted_dataset(tiny_dataset: Path) -> Path:
-    assert main(["dataset", "physics", "--data", str(tiny_dataset), "--tuples", "4",
+def fitted_dataset(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A copy of the session's dataset with the physics fits cached (the session's stays as
+    generated: other tests must not see the caches)."""
+    copy = tmp_path_factory.mktemp("fitted") / "tiny"
+    shutil.copytree(tiny_dataset, copy)
+    assert main(["dataset", "physics", "--data", str(copy), "--tuples", "4",
                  "--no-progress"]) == 0  # fmt: skip
-    return tiny_dataset
+    return copy
 
 
 def test_cached_fits_turn_with_the_tuple(fitted_dataset: Path):

@@ -9,6 +9,7 @@ import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from support import examples
 
 from hardware.errors import InvalidInputError
 from pushbot.model.representation import (
@@ -101,7 +102,7 @@ def _tuple_for(vertices: np.ndarray, angle: float, push_s: np.ndarray, outcomes:
     )  # fmt: skip
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(
     angle=st.floats(-math.pi, math.pi),
     dx=st.floats(-0.03, 0.03),

@@ -7,6 +7,7 @@ import math
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from support import examples
 
 from hardware.errors import SafetyError
 from hardware.interfaces import PusherDriver
@@ -95,7 +96,7 @@ def push(draw: st.DrawFn) -> tuple:
     return ("push", start, end, push_z, approach_z, draw(speed), draw(speed))
 
 
-@settings(max_examples=3000, deadline=None)
+@settings(max_examples=examples(3000), deadline=None)
 @given(st.lists(st.one_of(move, push()), min_size=1, max_size=4))
 def test_no_command_outside_the_limits_reaches_the_driver(commands):
     driver = RecordingDriver()

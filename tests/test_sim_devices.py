@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support import wait_for
 
 from hardware.config import HomeConfig, PoseConfig
 from hardware.errors import (
@@ -223,8 +224,8 @@ def test_stop_halts_a_long_motion_at_once(scene):
 
     worker = threading.Thread(target=run)
     worker.start()
-    while arm.tool_pose().y < 0.002:
-        time.sleep(0.0005)
+    wait_for(lambda: arm.tool_pose().y >= 0.002 or not worker.is_alive(), 60, "the motion")
+    assert worker.is_alive(), caught
     arm.stop()
     at_stop = arm.tool_pose().y
     worker.join(5.0)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from support import free_port
 
 from pushbot.cli import main
 from pushbot.model.checkpoint import load_checkpoint, read_payload
@@ -112,8 +113,8 @@ def test_two_ddp_processes_take_the_same_steps_as_one(tiny_dataset: Path, tmp_pa
     subprocess.run([sys.executable, "-m", "pushbot.cli", *_train_command(tiny_dataset, single)],
                    check=True, env=env, timeout=300)  # fmt: skip
     subprocess.run(
-        [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2",
-         "--master-port", "29533", "-m", "pushbot.cli", *_train_command(tiny_dataset, double)],
+        [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-port",
+         str(free_port()), "-m", "pushbot.cli", *_train_command(tiny_dataset, double)],
         check=True, env=env, timeout=300,
     )  # fmt: skip
     a, b = read_payload(single), read_payload(double)

@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import json
 import shutil
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 from support import free_port, wait_for
 
+from hardware.errors import EmergencyStopError
+from hardware.types import ToolPose
 from pushbot.rig.build import build_rig
 from pushbot.sessions.operator import Operator, OperatorState
 from pushbot.ui.app import WebUI
@@ -86,7 +87,7 @@ def test_the_operator_ui_drives_the_stand_in_from_the_browser(served, browser, t
         click(viewer, control)
         wait_for(lambda: "no operator token" in log_text(ui), 60, "the refusal")
         ui.panel.lines.clear()
-    time.sleep(1.0)
+    # a job would have been started (busy) before the refusal was logged: none was
     assert not operator.busy and np.allclose(rig.scene.object_pose(), start, atol=1e-6)
     click(viewer, "EMERGENCY STOP")
     wait_for(lambda: rig.pusher.estopped, 60, "the e-stop latch")
@@ -117,7 +118,7 @@ def test_the_operator_ui_drives_the_stand_in_from_the_browser(served, browser, t
     assert ui.scene.next_push.points.shape == (1, 2, 3) and len(ui.scene.heatmap.points) == 500
     click(page, "Step")
     wait_for(lambda: operator.trial is not None and operator.trial.steps == 1, 60, "one push")
-    time.sleep(0.5)
+    wait_for(lambda: operator.state is OperatorState.WAITING, 60, "the next planned push")
     assert operator.trial.steps == 1  # one step is one push, then it waits again
 
     page.wait_for_timeout(1500)
@@ -150,7 +151,8 @@ def test_the_operator_ui_drives_the_stand_in_from_the_browser(served, browser, t
     wait_for(lambda: not operator.busy, 30, "the trial to stop")
     assert rig.pusher.estopped
     held = np.asarray(rig.pusher.tool_pose().position)
-    time.sleep(1.0)
+    with pytest.raises(EmergencyStopError):  # latched: nothing moves it until cleared
+        rig.pusher.move_to(ToolPose.pointing_down(held[0], held[1] + 0.05, held[2]), 0.05)
     assert np.allclose(np.asarray(rig.pusher.tool_pose().position), held, atol=1e-4)
     assert "EMERGENCY STOP" in log_text(ui)
     # the record is consistent: the push under way ends in a fault record, never left open

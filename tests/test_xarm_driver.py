@@ -9,6 +9,7 @@ from dataclasses import replace
 
 import pytest
 from fakes import fake_xarm
+from support import wait_for
 
 from hardware.config import HomeConfig, XArmConfig
 from hardware.errors import (
@@ -130,8 +131,8 @@ def move_in_background(arm: XArmPusher, sdk) -> tuple[threading.Thread, list[Bas
 
     worker = threading.Thread(target=run)
     worker.start()
-    while "set_position" not in sdk.names():
-        time.sleep(0.001)
+    wait_for(lambda: "set_position" in sdk.names() or not worker.is_alive(), 30, "the move")
+    assert worker.is_alive(), caught
     return worker, caught
 
 
