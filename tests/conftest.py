@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -37,3 +38,22 @@ def tiny_checkpoint(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory
     train(TrainConfig(data=tiny_dataset, model="anp", out=out, epochs=1, max_steps=2,
                       batch_size=4, tuples_per_config=8, progress=False))  # fmt: skip
     return out
+
+
+@pytest.fixture(scope="session")
+def _prior_session_once(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from pushbot.cli import main
+
+    out = tmp_path_factory.mktemp("priors") / "session"
+    config = Path(__file__).resolve().parents[1] / "configs" / "sim.yaml"
+    assert main(["collect-priors", "--config", str(config), "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture
+def prior_session(_prior_session_once: Path, tmp_path: Path) -> Path:
+    """A copy of one recorded 12-push `collect-priors` session on `configs/sim.yaml`, made once
+    per run (a test may add trials to its copy)."""
+    copy = tmp_path / "session"
+    shutil.copytree(_prior_session_once, copy)
+    return copy

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import socket
 import stat
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
 
 #: Ports handed out below the kernel's ephemeral range, so that no socket bound to port 0 and no
 #: outgoing connection is given one of them between the choice and the server's bind.
@@ -107,3 +110,32 @@ def write_sim_config(
     path = Path(path)
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path
+
+
+@dataclass
+class CliRun:
+    """What a `pushbot` command gave: its exit code and what it printed."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def cli(*args: str, cwd: Path | str | None = None) -> CliRun:
+    """Run `pushbot ARGS` in this process (the interpreter, torch and pybullet loaded once for
+    the run, not once a command), with its output captured as a subprocess's would be.
+    `tests/test_cli.py` keeps one real subprocess per entry point."""
+    from pushbot.cli import main
+
+    out, err, here = io.StringIO(), io.StringIO(), os.getcwd()
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main(list(args))
+            except SystemExit as exit_:  # argparse: --help, a usage error
+                code = exit_.code if isinstance(exit_.code, int) else int(exit_.code is not None)
+    finally:
+        os.chdir(here)
+    return CliRun(code, out.getvalue(), err.getvalue())

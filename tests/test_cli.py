@@ -5,14 +5,10 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
-
-
-def cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "pushbot.cli", *args], capture_output=True, text=True
-    )
+from support import cli
 
 
 @pytest.mark.parametrize(
@@ -21,6 +17,18 @@ def cli(*args: str) -> subprocess.CompletedProcess:
 def test_every_command_has_help_with_an_example(cmd):
     r = cli(*cmd, "--help")
     assert r.returncode == 0 and "example:" in r.stdout and "pushbot " + cmd[0] in r.stdout
+
+
+def test_the_entry_points_run_as_processes():
+    """`pushbot` (the console script) and `python -m pushbot.cli`: the other tests run the
+    commands in-process."""
+    script = Path(sys.executable).with_name("pushbot")
+    for argv in ([str(script)], [sys.executable, "-m", "pushbot.cli"]):
+        r = subprocess.run([*argv, "sim", "push", "--help"], capture_output=True, text=True)
+        assert r.returncode == 0 and "example:" in r.stdout, (argv, r.stderr)
+        r = subprocess.run([*argv, "sim", "push", "--shape", "nope", "--contact", "0.1",
+                            "--direction", "0"], capture_output=True, text=True)  # fmt: skip
+        assert r.returncode == 2 and r.stderr.count("\n") == 1 and "unknown shape" in r.stderr
 
 
 def test_sim_push_json_has_poses_and_delta():

@@ -10,13 +10,9 @@ import subprocess
 import sys
 
 import pytest
+from support import cli
 
 from pushbot.cli import build_parser
-
-
-def cli(*args: str, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pushbot.cli", *args], capture_output=True,
-                          text=True, **kwargs)  # fmt: skip
 
 
 def all_parsers(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()):

@@ -90,9 +90,10 @@ def test_an_arm_fault_stops_the_session_keeps_the_record_and_resume_finishes(tmp
 
 
 @pytest.mark.slow
-def test_a_trial_from_a_session_reaches_its_target_and_is_reviewable(tmp_path, capsys):
-    out = tmp_path / "session"
-    assert main(["collect-priors", "--config", str(SIM), "--out", str(out)]) == 0
+def test_a_trial_from_a_session_reaches_its_target_and_is_reviewable(
+    tmp_path, capsys, prior_session
+):
+    out = prior_session
     result = tmp_path / "trial.json"
     assert main(["trial", "--config", str(SIM), "--priors", str(out), "--distance", "0.12",
                  "--json", str(result)]) == 0  # fmt: skip
@@ -116,11 +117,12 @@ def test_a_trial_from_a_session_reaches_its_target_and_is_reviewable(tmp_path, c
 
 
 @pytest.mark.slow
-def test_a_trial_with_the_physics_model_reports_and_records_what_it_identified(tmp_path, capsys):
+def test_a_trial_with_the_physics_model_reports_and_records_what_it_identified(
+    tmp_path, capsys, prior_session
+):
     from rerun.chunk import RrdReader
 
-    out = tmp_path / "session"
-    assert main(["collect-priors", "--config", str(SIM), "--out", str(out)]) == 0
+    out = prior_session
     result = tmp_path / "trial.json"
     assert main(["trial", "--config", str(SIM), "--priors", str(out), "--distance", "0.12",
                  "--model", "physics", "--json", str(result)]) == 0  # fmt: skip
@@ -199,16 +201,13 @@ def test_an_unreachable_target_is_refused_before_anything_moves(tmp_path, capsys
 
 
 @pytest.mark.slow
-def test_a_trial_stopped_before_its_first_push_resumes_to_the_same_target(tmp_path):
+def test_a_trial_stopped_before_its_first_push_resumes_to_the_same_target(tmp_path, prior_session):
     from pushbot.model.affordance import AffordancePredictor
     from pushbot.planning.rig_table import RigTable
     from pushbot.rig.build import build_rig
     from pushbot.sessions.runners import trial_session
 
-    priors = tmp_path / "priors"
-    assert (
-        main(["collect-priors", "--config", str(SIM), "--out", str(priors), "--pushes", "4"]) == 0
-    )
+    priors = prior_session
     rig = build_rig(SIM)
     with rig:  # the map is made and the first push planned, then the run stops (a kill)
         log, trial = trial_session(RigTable(rig), AffordancePredictor.from_checkpoint(), priors,

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from support import cli
 
 from hardware.topdown import MASK_SIZE
 from sim_backend.properties import CONFIGURATIONS_PER_SHAPE, draw_configurations
@@ -21,12 +22,6 @@ from sim_backend.shards import dataset_info, unpack_mask
 from sim_backend.simpush import COLUMNS, GenerationPlan, generate
 
 SHAPE = "rect_8x5"
-
-
-def cli(*args: str, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "pushbot.cli", *args], capture_output=True, text=True, **kw
-    )
 
 
 @pytest.fixture(scope="module")
