@@ -94,7 +94,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     except KeyboardInterrupt as stop:
         why = "terminated" if isinstance(stop, Terminated) else "interrupted"
-        print(f"pushbot: {why}; re-run the same command to continue", file=sys.stderr)
+        advice = getattr(args, "advice", None)  # a command's own way to continue
+        how = advice(args) if advice else "re-run the same command to continue"
+        print(f"pushbot: {why}; {how}", file=sys.stderr)
         return 143 if isinstance(stop, Terminated) else 130
 
 

@@ -42,7 +42,7 @@ def register(groups: Subparsers) -> None:
     collect.add_argument("--pick", type=table_point, metavar="X,Y",
                          help="with several objects on the table: push the one at this "
                          "table-frame point, m (a trial then tracks the same object)")  # fmt: skip
-    collect.set_defaults(run=_collect)
+    collect.set_defaults(run=_collect, advice=lambda a: _advice(a.out, a.resume))
 
     trial = groups.add_parser(
         "trial",
@@ -75,7 +75,7 @@ def register(groups: Subparsers) -> None:
     trial.add_argument("--seed", type=int, default=0)
     trial.add_argument("--json", type=output_file, dest="json_out", help="write the result here")
     trial.add_argument("--nominal-mount", action="store_true", help=NOMINAL_MOUNT_HELP)
-    trial.set_defaults(run=_trial)
+    trial.set_defaults(run=_trial, advice=lambda a: _advice(a.out or a.priors / "trial", a.resume))
 
     review = groups.add_parser(
         "review",
@@ -101,6 +101,16 @@ def register(groups: Subparsers) -> None:
                         help="the address rerun's servers listen on (default 127.0.0.1: this "
                         "machine only)")  # fmt: skip
     review.set_defaults(run=_review)
+
+
+def _advice(out: Path, resume: bool) -> str:
+    """How an interrupted session continues: once its directory holds it, only with --resume
+    (the same command without it is refused)."""
+    from pushbot.sessions.log import META_FILE
+
+    if resume or not (out / META_FILE).is_file():
+        return "re-run the same command to continue"
+    return "re-run it with --resume to continue"
 
 
 def _collect(args: argparse.Namespace) -> int:
