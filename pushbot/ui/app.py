@@ -50,6 +50,8 @@ class WebUI(Observer):
             self.scene.place_target(xy)
             self.camera.show_target(xy)
             self.on_message(f"target set to ({xy[0]:.3f}, {xy[1]:.3f}) m")
+        else:  # refused (off the workspace): a dragged marker goes back to the operator's target
+            self.scene.place_target(self.operator.target)
 
     def _clicked(self, client_id: int | None, xy: np.ndarray) -> None:
         """A click on an object the last look saw chooses it (when no job runs); elsewhere it
