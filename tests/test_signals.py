@@ -5,7 +5,6 @@ doing what the line says finishes it, losing no push and repeating none."""
 
 from __future__ import annotations
 
-import json
 import signal
 import subprocess
 import sys
@@ -13,7 +12,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from support import wait_for
+from session_processes import Command, indices, mid_push, records
 
 from pushbot.cli import main
 
@@ -21,68 +20,6 @@ ROOT = Path(__file__).resolve().parents[1]
 SIM = ROOT / "configs" / "sim.yaml"
 
 pytestmark = pytest.mark.slow
-
-
-def records(directory: Path) -> list[dict]:
-    log = directory / "pushes.jsonl"
-    if not log.exists():
-        return []
-    return [json.loads(line) for line in log.read_text().splitlines() if line.endswith("}")]
-
-
-def indices(directory: Path, kind: str, status: str) -> list[int]:
-    return [r["index"] for r in records(directory) if r["kind"] == kind and r["status"] == status]
-
-
-class Command:
-    """`pushbot ARGS` in a process of its own, its stderr in a file."""
-
-    def __init__(self, args: list[str], stderr: Path) -> None:
-        self.stderr = stderr
-        with stderr.open("wb") as err:
-            self.process = subprocess.Popen(
-                [sys.executable, "-m", "pushbot.cli", *args],
-                cwd=ROOT,
-                stdout=subprocess.DEVNULL,
-                stderr=err,
-            )
-
-    def err(self) -> str:
-        return self.stderr.read_text(errors="replace")
-
-    def wait_until(self, condition, what: str, timeout: float = 180) -> None:
-        """Until `condition()`; fails at once if the process ends first."""
-
-        def ready() -> bool:
-            if self.process.poll() is not None:
-                code = self.process.returncode
-                raise AssertionError(f"ended ({code}) before {what}: {self.err()}")
-            return bool(condition())
-
-        try:
-            wait_for(ready, timeout, what, self.err)
-        except AssertionError:
-            self.process.kill()
-            self.process.wait()
-            raise
-
-    def stop(self, signum: int, timeout: float = 60) -> tuple[int, str]:
-        """Send `signum`; the exit code and the last line on stderr."""
-        self.process.send_signal(signum)
-        try:
-            code = self.process.wait(timeout)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.wait()
-            raise AssertionError(f"still running {timeout} s after signal {signum}") from None
-        return code, self.err().strip().splitlines()[-1]
-
-
-def mid_push(directory: Path, kind: str, index: int):
-    """Push `index` under way: started, not yet done (the one before it done)."""
-    return lambda: (index in indices(directory, kind, "started")
-                    and index not in indices(directory, kind, "done")
-                    and (index == 0 or index - 1 in indices(directory, kind, "done")))  # fmt: skip
 
 
 @pytest.mark.parametrize(("signum", "code", "word"), [
