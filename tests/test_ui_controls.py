@@ -6,7 +6,6 @@ setting. (tests/test_web_ui.py drives the same UI from a real browser.)"""
 
 from __future__ import annotations
 
-import json
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,6 +15,7 @@ import msgspec.msgpack
 import numpy as np
 import pytest
 import viser
+from session_processes import mid_push, records
 from support import free_port, wait_for
 from viser import _messages  # the wire format, only to stand in for the page here
 from websockets.exceptions import ConnectionClosed
@@ -161,27 +161,15 @@ def test_a_target_off_the_workspace_is_refused_and_one_on_it_taken(served):
              "the marker back on the target", lambda: str(scene.target.position))  # fmt: skip
 
 
-def records(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.endswith("}")]
-
-
-def under_way(path: Path, kind: str, index: int) -> bool:
-    """Push `index` started and not yet done."""
-    status = {r["status"] for r in records(path) if r["kind"] == kind and r["index"] == index}
-    return status == {"started"}
-
-
 @pytest.mark.slow
 def test_pause_ends_the_push_under_way_then_holds(served):
     op, panel, holder = served.operator, served.ui.panel, served.holder
-    priors = op.root / "priors" / "pushes.jsonl"
+    priors = op.root / "priors"
     holder.click(panel.collect)
-    wait_for(lambda: under_way(priors, "prior", 0), 120, "prior push 0 under way", served.log)
+    wait_for(mid_push(priors, "prior", 0), 120, "prior push 0 under way", served.log)
     served.viewer.click(panel.pause)  # no token: nothing pauses
     served.wait_log(f"refused to pause: {REFUSED}")
-    wait_for(lambda: under_way(priors, "prior", 1), 120, "prior push 1 under way", served.log)
+    wait_for(mid_push(priors, "prior", 1), 120, "prior push 1 under way", served.log)
     holder.click(panel.pause)
     wait_for(lambda: not op.busy, 120, "the collection to stop", served.log)
     done = [r for r in records(priors) if r["status"] == "done"]
@@ -197,8 +185,8 @@ def test_pause_ends_the_push_under_way_then_holds(served):
     holder.click(panel.plan)
     wait_for(lambda: op.state is OperatorState.WAITING, 120, "the first planned push", served.log)
     holder.click(panel.run)
-    trial = op.root / "trial-1" / "pushes.jsonl"
-    wait_for(lambda: under_way(trial, "plan", 0), 120, "trial push 0 under way", served.log)
+    trial = op.root / "trial-1"
+    wait_for(mid_push(trial, "plan", 0), 120, "trial push 0 under way", served.log)
     holder.click(panel.pause)
     wait_for(lambda: op.state is OperatorState.WAITING or not op.busy, 120, "the trial to hold")
     assert op.state is OperatorState.WAITING and op.trial is not None
