@@ -5,7 +5,6 @@ no push and repeats none, keeps its target, and its recording holds every push o
 from __future__ import annotations
 
 import json
-import shutil
 import signal
 import subprocess
 import sys
@@ -21,25 +20,17 @@ from pushbot.sessions.recording import read_summary
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM = ROOT / "configs" / "sim.yaml"
-PRIORS = 4
+PRIORS = 12  # conftest's prior_session
 # short trials: a near target, a tight radius so that it takes more than one push, few pushes
 TRIAL = ["--distance", "0.12", "--threshold", "0.01", "--max-steps", "3"]
 
 pytestmark = pytest.mark.slow
 
 
-@pytest.fixture(scope="module")
-def made_priors(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("priors") / "session"
-    assert main(["collect-priors", "--config", str(SIM), "--out", str(out),
-                 "--pushes", str(PRIORS)]) == 0  # fmt: skip
-    return out
-
-
 @pytest.fixture
-def priors(made_priors, tmp_path) -> Path:
-    """A copy of the module's prior session for one test (its trial goes inside it)."""
-    return Path(shutil.copytree(made_priors, tmp_path / "session"))
+def priors(prior_session) -> Path:
+    """A copy of the run's 12-push prior session for one test (its trial goes inside it)."""
+    return prior_session
 
 
 def plan_done(trial: Path) -> list[dict]:
