@@ -275,4 +275,8 @@ def test_a_new_process_that_looked_first_still_continues_the_sessions_frame(tmp_
     # push 2 starts where push 1 left the object, in the same θ frame (no flip, no jump)
     assert np.linalg.norm(np.asarray(third["before_pose"][:2]) - last[:2]) < 0.004
     assert abs(third["before_pose"][2] - last[2]) < np.radians(3)
-    assert np.linalg.norm(placed[:2] - last[:2]) < 0.06  # and the stand-in's object moved on
+    # the stand-in put its object back where the first run left it (the fresh process had it at
+    # the configured start, 5 cm away), then the third push moved it on by one push (3 cm)
+    left = np.asarray(first_run[-1]["sim_pose_after"])
+    assert np.allclose(third["sim_pose_before"], left, atol=1e-3)
+    assert 0.01 < np.linalg.norm(placed[:2] - left[:2]) < 0.035
