@@ -71,11 +71,21 @@ def test_hybrid_trains_from_an_anp_and_plans_through_the_predictor(
     for t in tuples:
         t.physics, t.physics_rms, _ = physics_features(t)
     batch = to_torch(collate(tuples), loaded.normalisation, torch.device("cpu"))
+    physics = batch["physics"][:, PRIORS:]
+    head = loaded.model.head
+    learned = []  # what the Gaussian head outputs as the mean: the residual
+    hook = head.register_forward_hook(lambda _m, _i, out: learned.append(out[0]))
     with torch.inference_mode():
         mean, std, _ = loaded.model(batch, priors=PRIORS)
+    hook.remove()
     assert mean.shape == (2, 18, 3) and torch.all(std > 0)
-    residual = mean - batch["physics"][:, PRIORS:]
-    assert torch.all(torch.isfinite(residual))
+    assert torch.max(torch.abs(learned[0])) > 1e-3  # a residual that is not nothing
+    assert torch.allclose(mean, physics + learned[0], atol=1e-6)
+    with torch.no_grad():  # no residual: the physics model's prediction itself
+        head.net[-1].weight[:3] = 0.0
+        head.net[-1].bias[:3] = 0.0
+        alone, _, _ = loaded.model(batch, priors=PRIORS)
+    assert torch.allclose(alone, physics, atol=1e-6)
     predictor = load_predictor("hybrid", out)
     from pushbot.bench.affordance import simulated_priors
 
