@@ -113,10 +113,16 @@ def test_the_projects_own_autolab_intrinsics_file_is_read(tmp_path):
     assert (k.fx, k.fy, k.cx, k.cy, k.width, k.height) == (525.0, 525.0, 319.5, 239.5, 640, 480)
     with pytest.raises(ConfigError, match="autolab .intr"):  # says what it does read
         load_intrinsics(real / "primesense.tf")
-    r = cli("perceive", "--depth", str(real / "depth_1.npy"), "--intrinsics",
-            str(real / "primesense.intr"), "--camera-pose", str(real / "primesense.tf"),
-            "--out", str(tmp_path / "p"))  # fmt: skip
-    assert "intrinsics" not in r.stderr, r.stderr
+    frame = ["perceive", "--depth", str(real / "depth_1.npy"), "--camera-pose",
+             str(real / "primesense.tf")]  # fmt: skip
+    r = cli(*frame, "--intrinsics", str(real / "primesense.intr"), "--out", str(tmp_path / "p"))
+    assert r.returncode == 0, r.stderr
+    # the file's intrinsics are the ones used: the same object as with them typed in
+    from pushbot.cli import main
+
+    assert main([*frame, "--K", "525", "525", "319.5", "239.5", "--out", str(tmp_path / "k")]) == 0
+    by_file, typed = (json.loads((tmp_path / d / "object.json").read_text()) for d in "pk")
+    assert by_file["pose"] == typed["pose"] and by_file["mask"] == typed["mask"]
 
 
 def test_messages_name_one_range_and_the_real_problem(tmp_path):
@@ -149,9 +155,11 @@ def test_json_reports_are_strict_even_when_every_trial_tipped(tmp_path):
     parsed = json.loads(strict_json(report), parse_constant=refuse)
     assert parsed["planners"]["proposed"]["mean_accumulated_movement_m"] is None
     assert "cross_12" in markdown_table(report)
-    with pytest.raises(ValueError):
-        json.dumps(float("nan"), allow_nan=False)
-    assert strict_json({"x": float("nan")}).replace(" ", "").replace("\n", "") == '{"x":null}'
+    # every number without a value, however deep, is null; the others are kept as they are
+    document = {"x": float("nan"), "y": [1.5, float("inf"), {"z": -float("inf")}], "n": 2,
+                "t": (0.25, float("nan"))}  # fmt: skip
+    assert json.loads(strict_json(document), parse_constant=refuse) == {
+        "x": None, "y": [1.5, None, {"z": None}], "n": 2, "t": [0.25, None]}  # fmt: skip
 
 
 def test_progress_bars_stay_off_a_log_file_and_tables_line_up(tmp_path):
