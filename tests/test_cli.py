@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
@@ -68,8 +69,11 @@ def test_sim_push_with_polygon_file_and_yaw(tmp_path):
     )
     assert a["pose_before"]["theta"] == pytest.approx(0.0, abs=0.01)
     assert b["pose_before"]["theta"] == pytest.approx(0.698, abs=0.01)
-    # the object-frame outcome is about the same at both yaws (docs/simulator.md has the spread)
-    assert a["delta"]["y"] == pytest.approx(b["delta"]["y"], abs=3e-3)
+    # the object-frame outcome does not depend on the world yaw: pybullet's own differs by up to
+    # 2.0 mm / 3.3° over yaws (docs/simulator.md), the yaw-0 simulation by 1e-8 mm
+    assert abs(a["delta"]["y"]) > 0.01  # the push moved the box
+    for key in ("x", "y", "theta"):  # m, m, rad
+        assert a["delta"][key] == pytest.approx(b["delta"][key], abs=1e-6), key
 
 
 @pytest.mark.parametrize(
@@ -101,9 +105,34 @@ def test_invalid_polygon_file_is_refused(tmp_path):
     assert r.returncode == 2 and "bowtie" in r.stderr and "intersect" in r.stderr
 
 
-def test_bench_sim_json_keys():
+def test_bench_sim_reports_consistent_figures():
     r = cli("bench", "sim", "--pushes", "4", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
-    assert out["pushes_per_s_per_core"] > 0 and out["naive_pushes_per_s_per_core"] > 0
+    rate, naive = out["pushes_per_s_per_core"], out["naive_pushes_per_s_per_core"]
+    assert rate > 0 and naive > 0 and out["pushes_per_shape"] == 4
+    # the speedup is the dataset settings' rate over the reference settings' (which take 2x
+    # the steps at half the speed and 2.5x the solver iterations: slower)
+    assert out["speedup"] == pytest.approx(rate / naive) and out["speedup"] > 1
+    assert out["full_dataset_pushes"] == 69 * 200 * 180
+    hours = out["full_dataset_pushes"] / (rate * out["cores"]) / 3600
+    assert out["full_dataset_hours_this_machine"] == pytest.approx(hours)
     assert out["determinism_bitwise"] is True
+    # the two settings agree to well under a mm / degree, but are not the same simulation
+    assert 0 < out["vs_reference_max_translation_mm"] < 2
+    assert 0 < out["vs_reference_max_rotation_deg"] < 2
+    # world-yaw independence holds by construction; pybullet's own anisotropy is what it removes
+    assert max(out["yaw_spread"].values()) < 1e-3
+    assert out["yaw_spread_pybullet_raw"]["dx_mm"] > 0.5
+    # a centred normal push moves the box straight on by the push's 30 mm (a plain formula),
+    # and the quasi-static model says so; mean errors are the mean of the rows'
+    rows = out["limit_surface"]["pushes"]
+    centred = next(r for r in rows if r["offset_mm"] == 0 and r["angle_deg"] == 0)
+    assert centred["model"] == pytest.approx([30.0, 0.0, 0.0], abs=1e-6)
+    assert centred["sim"] == pytest.approx([30.0, 0.0, 0.0], abs=0.5)
+    translation = [math.dist(r["sim"][:2], r["model"][:2]) for r in rows]
+    rotation = [abs(r["sim"][2] - r["model"][2]) for r in rows]
+    assert out["limit_surface"]["mean_translation_error_mm"] == pytest.approx(
+        sum(translation) / len(rows))
+    assert out["limit_surface"]["mean_rotation_error_deg"] == pytest.approx(
+        sum(rotation) / len(rows))
