@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import statistics
+import time
 
 import pytest
 from support import mode, umask
@@ -19,13 +21,21 @@ def test_a_small_protocol_reports_table_7(tmp_path, capsys):
                      "2"]) == 0  # fmt: skip
     assert mode(out) == mode(table) == mode(plot) == 0o644  # reports are ordinary files
     report = json.loads(out.read_text())
+    assert report["protocol"]["trials"] == 1 and report["protocol"]["distance_m"] == 0.3
+    cells = []
     for name in ("proposed", "baseline"):
         stats = report["planners"][name]
-        for key in ("success_rate", "mean_pushes", "std_pushes", "mean_accumulated_movement_m"):
-            assert key in stats and key in stats["per_object"]["rect_18x5"]
-        assert 0.0 <= stats["success_rate"] <= 1.0 and 1 <= stats["mean_pushes"] <= 14
-    assert report["protocol"]["trials"] == 1 and report["protocol"]["distance_m"] == 0.3
-    assert "| rect_18x5 |" in table.read_text() and plot.stat().st_size > 5000
+        # an easy object (a long flat box): both get it within 3 cm of a target 30 cm away in
+        # the 14 pushes, and so moved it at least 27 cm, at most 3 cm a push
+        assert stats["success_rate"] == 1.0 and stats["tipped"] == 0, name
+        assert stats["mean_accumulated_movement_m"] >= 0.27, name
+        assert 9 <= stats["mean_pushes"] <= 14 and stats["std_pushes"] == 0.0, name
+        assert stats["movements_m"] == [stats["mean_accumulated_movement_m"]]
+        row = stats["per_object"]["rect_18x5"]
+        assert row == {k: stats[k] for k in row}, name  # one object: its row is the whole
+        cells += [f"{stats['mean_pushes']:.1f} ± 0.0", "100%"]
+    assert f"| rect_18x5 | {' | '.join(cells)} |" in table.read_text()
+    assert plot.stat().st_size > 5000
     assert "proposed pushes" in capsys.readouterr().out
 
 
@@ -42,7 +52,11 @@ def test_update_priors_adds_the_updating_planner(tmp_path):
     out = tmp_path / "p.json"
     args = "evaluate planning --objects rect_18x5 --configs 1 --targets 1 --planners proposed"
     assert main([*args.split(), "--update-priors", "--json", str(out)]) == 0
-    assert set(json.loads(out.read_text())["planners"]) == {"proposed", "proposed_update"}
+    planners = json.loads(out.read_text())["planners"]
+    assert set(planners) == {"proposed", "proposed_update"}
+    # both arrive; the updating one, told by the pushes it makes, takes another path
+    assert planners["proposed"]["success_rate"] == planners["proposed_update"]["success_rate"] == 1
+    assert planners["proposed"]["movements_m"] != planners["proposed_update"]["movements_m"]
 
 
 def test_a_polygon_alone_is_run_under_its_name(tmp_path):
@@ -75,8 +89,31 @@ def test_a_corrupt_checkpoint_is_refused_before_any_trial(tmp_path, capsys):
     assert "bad.pt" in capsys.readouterr().err
 
 
-def test_bench_planner_reports_ms_per_decision(capsys):
+def timed(monkeypatch: pytest.MonkeyPatch, module: object, name: str) -> list[float]:
+    """Wrap `module.name` so that each call's duration (s) is appended to the list returned."""
+    real, seconds = getattr(module, name), []
+
+    def wrapper(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return real(*args, **kwargs)
+        finally:
+            seconds.append(time.perf_counter() - start)
+
+    monkeypatch.setattr(module, name, wrapper)
+    return seconds
+
+
+def test_bench_planner_reports_ms_per_decision(capsys, monkeypatch):
+    import pushbot.bench.planner as bench
+
+    decisions, maps = timed(monkeypatch, bench, "choose"), timed(monkeypatch, bench, "build_map")
     assert main(["bench", "planner", "--repeats", "20", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert result["ms_per_decision"] > 0 and result["representative_actions"] == 500
-    assert 0 < result["efficient_actions"] <= 100
+    assert result["representative_actions"] == 500 and 0 < result["efficient_actions"] <= 100
+    # it times what it says: the median decision and the one map, in ms, not more, not less
+    assert len(decisions) == result["repeats"] == 20 and len(maps) == 1
+    median_ms = statistics.median(decisions) * 1000
+    assert median_ms <= result["ms_per_decision"] <= median_ms + 1.0
+    assert maps[0] * 1000 <= result["ms_map_once"] <= maps[0] * 1000 + 20.0
+    assert result["ms_map_once"] > result["ms_per_decision"] > 0
