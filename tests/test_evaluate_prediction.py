@@ -15,10 +15,13 @@ from pushbot.eval.prediction import evaluate_prediction, trimmed_stats
 
 
 def test_trimmed_stats_use_the_5th_to_95th_percentile() -> None:
-    errors = np.concatenate([np.arange(1.0, 101.0)])
+    # 1..99 and one wild error: the 5th and 95th percentiles are 5.95 and 95.05, so 6..95 are
+    # kept; their mean is 50.5 where the plain mean is 59.5 (the outlier's pull)
+    errors = np.array([*range(1, 100), 1000], dtype=float)
     stats = trimmed_stats(errors)
-    assert stats["min"] >= 5.0 and stats["max"] <= 96.0
-    assert stats["mean"] == pytest.approx(50.5, abs=0.6)
+    assert errors.mean() == pytest.approx(59.5)
+    assert stats["mean"] == pytest.approx(50.5) and (stats["min"], stats["max"]) == (6.0, 95.0)
+    assert stats["std"] == pytest.approx(((90**2 - 1) / 12) ** 0.5)  # 90 consecutive integers
 
 
 def test_report_has_table3_keys_for_every_model(
@@ -34,11 +37,22 @@ def test_report_has_table3_keys_for_every_model(
     assert mode(out_json) == mode(out_md) == 0o644  # reports are ordinary files
     report = json.loads(out_json.read_text())
     assert set(report["models"]) == {"anp", "knn", "prior_mean", "physics"}
-    identified = report["models"]["physics"]["identification"]
-    assert 0 <= identified["pressure_centre_error_mm"]["median"] < 30
-    assert 0 <= identified["within_5mm_of_com"] <= 1 and identified["mu_contact_error"]["mean"] < 1
-    assert "identification" not in report["models"]["anp"]
-    assert report["mean_translation_mm"] > 1.0 and report["mean_rotation_deg"] > 0.1
+    models = report["models"]
+    identified = models["physics"]["identification"]
+    # the quasi-static model identified from the priors places the pressure centre near the CoM
+    # (4 mm median on this data) and the contact friction to about 0.1
+    assert identified["pressure_centre_error_mm"]["median"] < 10
+    assert identified["within_5mm_of_com"] >= 0.4 and identified["mu_contact_error"]["mean"] < 0.3
+    assert "identification" not in models["anp"]
+    # 3 cm pushes move the objects 15 mm / 16° on average; physics predicts them to a fraction
+    # of that and far better than the priors' mean (a model predicting nothing errs by the
+    # motion itself, 100%)
+    assert 5 < report["mean_translation_mm"] < 30 and report["mean_rotation_deg"] > 3
+    for part in ("translation", "rotation"):
+        assert models["physics"][f"{part}_pct_of_motion"] < 40, part
+        assert models["prior_mean"][f"{part}_pct_of_motion"] > 60, part
+    assert models["physics"]["translation_mm"]["mean"] < 0.5 * models["prior_mean"][
+        "translation_mm"]["mean"]  # fmt: skip
     for name, r in report["models"].items():
         for part in ("translation_mm", "rotation_deg"):
             s = r[part]
@@ -149,9 +163,12 @@ def test_bench_train_splits_the_stream_from_the_step(tiny_dataset: Path, capsys)
     assert main(["bench", "train", "--data", str(tiny_dataset), "--model", "feature",
                  "--steps", "2", "--shards", "2", "--json"]) == 0  # fmt: skip
     result = json.loads(capsys.readouterr().out)
-    assert result["stream_tuples_per_s"] > 0 and result["step_tuples_per_s"] > 0
-    assert result["tuples_per_s"] <= min(result["stream_tuples_per_s"],
-                                         result["step_tuples_per_s"])  # fmt: skip
+    stream, step = result["stream_tuples_per_s"], result["step_tuples_per_s"]
+    assert stream > 0 and step > 0 and result["steps"] == 2
+    # the whole is the two parts one after the other: their s per tuple add up (the figures are
+    # rounded to 0.1 tuples/s, which moves the whole by at most 0.1)
+    assert abs(result["tuples_per_s"] - 1 / (1 / stream + 1 / step)) <= 0.1
+    assert result["bound_by"] == ("network step" if step < stream else "tuple stream")
     assert main(["bench", "train", "--data", str(tiny_dataset), "--model", "nope"]) == 2
 
 
