@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 
 import cv2
@@ -300,10 +301,47 @@ def test_rotation_is_tracked_continuously_through_half_turns():
     assert math.degrees(tracked) > 200  # not folded back into [-90°, 90°)
 
 
-def test_bench_perception_reports_its_keys(capsys):
+def timed_calls(monkeypatch: pytest.MonkeyPatch, module: object, name: str) -> list[tuple]:
+    """Wrap `module.name` so that each call's (args, kwargs, seconds) is appended to the list
+    returned."""
+    real, calls = getattr(module, name), []
+
+    def wrapper(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return real(*args, **kwargs)
+        finally:
+            calls.append((args, kwargs, time.perf_counter() - start))
+
+    monkeypatch.setattr(module, name, wrapper)
+    return calls
+
+
+def test_bench_perception_times_what_it_reports(capsys, monkeypatch):
+    import pushbot.bench.perception as bench
+
+    ours = timed_calls(monkeypatch, bench, "perceive_objects")
+    open3d = timed_calls(monkeypatch, bench, "_open3d_baseline")
     assert main(["bench", "perception", "--repeats", "5", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert result["ms_per_frame"] > 0 and result["open3d_baseline_ms_per_frame"] > 0
+    assert result["frame"].startswith("real Primesense") and result["resolution"] == [640, 480]
+    assert result["repeats"] == 10  # at least one timed run of each of the 10 real frames
+
+    def variant(args: tuple, kwargs: dict) -> str:
+        if len(args) > 4:  # the table plane passed in
+            return "ms_per_frame_plane_known"
+        return "ms_per_frame" if kwargs.get("colour") is not None else "ms_per_frame_depth_only"
+
+    keys = ("ms_per_frame", "ms_per_frame_plane_known", "ms_per_frame_depth_only")
+    # ours[0] fits the plane passed in later; then, per variant and frame, a warm-up and a run
+    runs = {key: [s for a, k, s in ours[1:] if variant(a, k) == key] for key in keys}
+    runs["open3d_baseline_ms_per_frame"] = [s for _, _, s in open3d]
+    for key, seconds in runs.items():  # each figure is the mean of its timed runs (the gap
+        assert len(seconds) == 20, key  # around each is µs; the slack is for a busy machine)
+        ms = 1000 * float(np.mean(seconds[1::2]))
+        assert ms <= result[key] <= ms * 1.1 + 1.0, key
+    assert result["speedup_vs_open3d"] == pytest.approx(
+        result["open3d_baseline_ms_per_frame"] / result["ms_per_frame"])
 
 
 def test_the_simulated_rigs_own_frames_give_the_objects_pose():
