@@ -86,6 +86,35 @@ def test_the_overlay_draws_the_outline_the_push_and_the_target_where_they_are():
     assert is_red(shifted[r, c])
 
 
+def shows_only(shown: np.ndarray, a: dict, push=None, target=None) -> bool:  # noqa: ANN001
+    """Whether `shown` is the look's colour image with the mask's outline in magenta on its
+    edge, and changed nowhere but there and within reach of the push's arrow and the target's
+    marker (found from the geometry alone: the mask's edge, the projected points)."""
+    from scipy import ndimage
+
+    colour = a["colour"][..., :3]
+    mask = a["mask_image"] > 0
+    edge = mask ^ ndimage.binary_erosion(mask)
+    reach = ndimage.distance_transform_edt(~edge) <= 4  # the outline is 3 px wide
+    rows, cols = np.mgrid[: mask.shape[0], : mask.shape[1]]
+    geometry = (a["K"], a["T_base_camera"], a["T_world_table"])
+    if push is not None:  # the arrow with its halo, and its head's sides (0.35 of its length)
+        (p0, p1), _ = project(*geometry, np.array(push))
+        radius = 0.35 * np.linalg.norm(p1 - p0) + 8
+        for f in np.linspace(0.0, 1.0, 40):
+            u, v = p0 + f * (p1 - p0)
+            reach |= (cols - u) ** 2 + (rows - v) ** 2 <= radius**2
+    if target is not None:  # a ring of 12 px with a cross of 24 px, and its halo
+        u, v = project(*geometry, np.array([target]))[0][0]
+        reach |= (cols - u) ** 2 + (rows - v) ** 2 <= 30**2
+    outlined = np.abs(shown[edge].astype(int) - OUTLINE_RGB).max(axis=1) < 40
+    return (
+        shown.shape == colour.shape
+        and np.array_equal(shown[~reach], colour[~reach])
+        and outlined.mean() > 0.9
+    )
+
+
 class Seen(Observer):
     def __init__(self) -> None:
         self.looks: list[Look] = []
@@ -150,26 +179,30 @@ def test_the_web_ui_shows_the_look_and_then_the_planned_push(served):
     uv, front = project(*geometry, look.view.pose[:2])
     u, v = uv[0]
     assert front.all() and a["mask_image"][round(v), round(u)] == 255
-    after_look = camera_overlay(a["colour"], a["mask_image"], *geometry)
+    colour = a["colour"][..., :3]
+    assert colour.shape[1] <= MAX_WIDTH  # shown at full size
     push = (planned.start, planned.end)
-    after_plan = camera_overlay(a["colour"], a["mask_image"], *geometry, push, trial.target)
-    if "after_look" in served:  # drawn on the session's thread, before the plan
-        assert np.array_equal(served["after_look"], after_look)
+    if "after_look" in served:  # drawn on the session's thread, before the plan: the outline
+        assert shows_only(served["after_look"], a)  # and nothing else
     shown = ui.camera.image.image
-    assert np.array_equal(shown, after_plan) and not np.array_equal(shown, after_look)
+    # the look's image with the outline, the arrow and the target over it, nothing else
+    assert shows_only(shown, a, push, trial.target)
+    assert not shows_only(shown, a, push)  # the target is drawn
     assert ui.camera.image._data[:2] == b"\xff\xd8"  # sent as JPEG
-    # the arrow's middle, over the colour image, is red
+    # the arrow's middle, over the colour image, is red; so is the target's centre
     (p0, p1), _ = project(*geometry, np.array(push))
     r, c = np.round((p0 + p1) / 2)[::-1].astype(int)
     assert is_red(shown[r, c])
+    u, v = project(*geometry, np.array([trial.target]))[0][0]
+    assert is_red(shown[round(v), round(u)])
     # the frustum sits at the camera's pose, showing the same picture
     assert ui.camera.frustum.visible
     assert np.allclose(ui.camera.frustum.position, a["T_base_camera"][:3, 3], atol=1e-6)
     assert np.array_equal(ui.camera.frustum.image, shown)
     # the next look drops the stale push and keeps the target
     ui.on_look(1, look)
-    kept = camera_overlay(a["colour"], a["mask_image"], *geometry, None, trial.target)
-    assert np.array_equal(ui.camera.image.image, kept) and not np.array_equal(kept, after_look)
+    kept = ui.camera.image.image
+    assert shows_only(kept, a, None, trial.target) and is_red(kept[round(v), round(u)])
     ui.on_plan(0, trial, planned)
 
 
