@@ -95,6 +95,23 @@ def push(draw: st.DrawFn) -> tuple:
     return ("push", start, end, push_z, approach_z, draw(speed), draw(speed))
 
 
+def push_path(cmd: PushCommand, current: ToolPose) -> list[tuple[ToolPose, float]]:
+    """The motions of a push, written out by hand: from below the approach height straight up
+    first (a micron below counts as at it), then above the start, down to the push height,
+    across to the end at the push speed, back up; the tool pointing down throughout."""
+    (sx, sy), (ex, ey), z, up = cmd.start, cmd.end, cmd.push_z, cmd.approach_z
+    path = []
+    if current.z < up - 1e-6:
+        lifted = ToolPose(current.x, current.y, up, current.roll, current.pitch, current.yaw)
+        path.append((lifted, cmd.travel_speed))
+    return path + [
+        (ToolPose(sx, sy, up, math.pi, 0.0, 0.0), cmd.travel_speed),
+        (ToolPose(sx, sy, z, math.pi, 0.0, 0.0), cmd.travel_speed),
+        (ToolPose(ex, ey, z, math.pi, 0.0, 0.0), cmd.speed),
+        (ToolPose(ex, ey, up, math.pi, 0.0, 0.0), cmd.travel_speed),
+    ]
+
+
 @settings(max_examples=3000, deadline=None)
 @given(st.lists(st.one_of(move, push()), min_size=1, max_size=4))
 def test_no_command_outside_the_limits_reaches_the_driver(commands):
@@ -110,7 +127,7 @@ def test_no_command_outside_the_limits_reaches_the_driver(commands):
         else:
             _, start, end, push_z, approach_z, v, travel = command
             cmd = PushCommand(start, end, push_z, approach_z, v, travel)
-            expected = [(t, s) for _, t, s in cmd.segments(driver.pose)]
+            expected = push_path(cmd, driver.pose)
             length_ok = 0 < cmd.length <= 0.1 and approach_z >= push_z
             act = lambda cmd=cmd: safe.push(cmd)  # noqa: E731
         allowed = all(within_limits(p, s) for p, s in expected) and (
