@@ -178,9 +178,11 @@ def test_validate_polygon_accepts_and_returns_float_array() -> None:
 
 
 def test_validate_polygon_takes_any_table_top_size() -> None:
-    validate_polygon("smallest", rect(0.01, 0.01))  # 1 cm²
-    validate_polygon("largest", rect(0.50, 0.30))
-    validate_polygon("long and thin", rect(0.30, 0.004))
+    for name, w, h in (("smallest", 0.01, 0.01), ("largest", 0.50, 0.30),  # 1 cm², 50 cm long
+                       ("long and thin", 0.30, 0.004)):  # fmt: skip
+        out = validate_polygon(name, rect(w, h))  # accepted as it is, not refused or altered
+        np.testing.assert_array_equal(out, rect(w, h))
+        assert polygon_area(out) == pytest.approx(w * h, rel=1e-9), name
 
 
 @pytest.mark.parametrize(

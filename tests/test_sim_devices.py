@@ -20,7 +20,7 @@ from hardware.errors import (
     PusherError,
 )
 from hardware.look import still_frame
-from hardware.types import PushCommand, ToolPose
+from hardware.types import PushCommand, ToolPose, require_pointing_down
 from sim_backend.config import (
     CameraFaults,
     PusherFaults,
@@ -256,6 +256,10 @@ def test_the_simulated_arm_reaches_the_whole_shipped_workspace():
     for yaw in (-3.1, -1.5, 0.0, 1.5, 3.1):
         for x, y, z in corners:  # arriving at each from the previous one, not from a fresh arm
             arm.move_to(ToolPose.pointing_down(x, y, z, yaw), 0.5)
+            at = arm.tool_pose()  # measured by the joints' forward kinematics
+            assert np.linalg.norm(at.position - (x, y, z)) < 1e-3, (x, y, z, yaw, at)
+            assert abs(math.remainder(at.yaw - yaw, 2 * math.pi)) < math.radians(0.5), (yaw, at)
+            require_pointing_down(at, tolerance=math.radians(0.5))
     world.close()
 
 
