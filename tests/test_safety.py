@@ -67,6 +67,23 @@ def within_limits(pose: ToolPose, speed: float) -> bool:
     )
 
 
+def push_path(cmd: PushCommand, current: ToolPose) -> list[tuple[ToolPose, float]]:
+    """The motions of a push, written out by hand: from below the approach height straight up
+    first (a micron below counts as at it), then above the start, down to the push height,
+    across to the end at the push speed, back up; the tool pointing down throughout."""
+    (sx, sy), (ex, ey), z, up = cmd.start, cmd.end, cmd.push_z, cmd.approach_z
+    path = []
+    if current.z < up - 1e-6:
+        lifted = ToolPose(current.x, current.y, up, current.roll, current.pitch, current.yaw)
+        path.append((lifted, cmd.travel_speed))
+    return path + [
+        (ToolPose(sx, sy, up, math.pi, 0.0, 0.0), cmd.travel_speed),
+        (ToolPose(sx, sy, z, math.pi, 0.0, 0.0), cmd.travel_speed),
+        (ToolPose(ex, ey, z, math.pi, 0.0, 0.0), cmd.speed),
+        (ToolPose(ex, ey, up, math.pi, 0.0, 0.0), cmd.travel_speed),
+    ]
+
+
 SPECIALS = [math.nan, math.inf, -math.inf, 0.15, 0.65, 0.3, -0.3, 0.028, 0.0279999, 0.4, 0.40001]
 
 
@@ -93,23 +110,6 @@ def push(draw: st.DrawFn) -> tuple:
     above = st.floats(0.0, 0.1).map(lambda dz: push_z + dz)
     approach_z = draw(st.one_of(above, z))
     return ("push", start, end, push_z, approach_z, draw(speed), draw(speed))
-
-
-def push_path(cmd: PushCommand, current: ToolPose) -> list[tuple[ToolPose, float]]:
-    """The motions of a push, written out by hand: from below the approach height straight up
-    first (a micron below counts as at it), then above the start, down to the push height,
-    across to the end at the push speed, back up; the tool pointing down throughout."""
-    (sx, sy), (ex, ey), z, up = cmd.start, cmd.end, cmd.push_z, cmd.approach_z
-    path = []
-    if current.z < up - 1e-6:
-        lifted = ToolPose(current.x, current.y, up, current.roll, current.pitch, current.yaw)
-        path.append((lifted, cmd.travel_speed))
-    return path + [
-        (ToolPose(sx, sy, up, math.pi, 0.0, 0.0), cmd.travel_speed),
-        (ToolPose(sx, sy, z, math.pi, 0.0, 0.0), cmd.travel_speed),
-        (ToolPose(ex, ey, z, math.pi, 0.0, 0.0), cmd.speed),
-        (ToolPose(ex, ey, up, math.pi, 0.0, 0.0), cmd.travel_speed),
-    ]
 
 
 @settings(max_examples=3000, deadline=None)
