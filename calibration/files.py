@@ -13,8 +13,8 @@ import numpy as np
 import yaml
 
 from hardware.errors import ConfigError, InvalidInputError
-from hardware.files import atomic_write_text
 from hardware.types import Intrinsics
+from pushbot_base.files import atomic_write_text
 
 FORMAT_VERSION = 1
 #: The coefficient counts OpenCV's distortion model accepts (k1 k2 p1 p2 [k3 [k4 k5 k6 ...]]).

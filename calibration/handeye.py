@@ -108,7 +108,7 @@ def collect_views(
     views, skipped = [], {}
     iterator = poses
     if progress:
-        from hardware.progress import progress_bar
+        from pushbot_base.progress import progress_bar
 
         iterator = progress_bar(poses, desc="board views", unit="pose")
     for i, pose in enumerate(iterator):

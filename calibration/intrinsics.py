@@ -13,8 +13,8 @@ import numpy as np
 from calibration.board import Board
 from calibration.files import IntrinsicsCalibration, now
 from hardware.errors import InvalidInputError
-from hardware.progress import progress_bar
 from hardware.types import Intrinsics
+from pushbot_base.progress import progress_bar
 
 MIN_IMAGES = 3
 

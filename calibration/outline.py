@@ -10,7 +10,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from hardware.errors import InvalidInputError
-from hardware.topdown import pixel_to_world
+from pushbot_base.topdown import pixel_to_world
 
 #: The twin's outline follows the mask's within this (m): the mask's own resolution is 1.34 mm.
 TWIN_TOLERANCE_M = 0.001

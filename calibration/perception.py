@@ -34,8 +34,8 @@ from calibration.segmentation import (
     split_instances,
 )
 from hardware.errors import InvalidInputError, NoObjectThereError, SeveralObjectsError
-from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL, pixel_to_world
 from hardware.types import Intrinsics
+from pushbot_base.topdown import MASK_SIZE, METRES_PER_PIXEL, pixel_to_world
 
 #: The table plane is fitted on every 4th pixel in each direction.
 PLANE_STRIDE = 4

@@ -285,7 +285,7 @@ def run_demo(request: DemoRequest) -> dict[str, Any]:
 
             print(f"identified: {mechanics_text(result['identified'])}")
         if request.json_out:
-            from hardware.files import atomic_write_json
+            from pushbot_base.files import atomic_write_json
 
             atomic_write_json(request.json_out, result)
         if server is not None and not request.exit_when_done:

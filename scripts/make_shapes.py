@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hardware.files import atomic_write_text
+from pushbot_base.files import atomic_write_text
 from sim_backend.geometry import (
     convex_split,
     is_convex,

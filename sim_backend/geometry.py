@@ -12,7 +12,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LinearRing, Polygon
 
-from hardware.topdown import pixel_to_world, world_to_pixel  # noqa: F401 - re-exported
+from pushbot_base.topdown import world_to_pixel
 from sim_backend.errors import InvalidPolygonError
 
 ArrayLike2D = np.ndarray | Sequence[Sequence[float]]

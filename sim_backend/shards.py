@@ -11,7 +11,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from hardware.topdown import MASK_SIZE
+from pushbot_base.topdown import MASK_SIZE
 from sim_backend.errors import DatasetError
 from sim_backend.planar import TIPPED_RAD
 

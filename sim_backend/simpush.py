@@ -24,9 +24,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from hardware.errors import InvalidInputError
-from hardware.files import atomic_write, strict_json
-from hardware.progress import progress_bar
-from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
+from pushbot_base.files import atomic_write, strict_json
+from pushbot_base.progress import progress_bar
+from pushbot_base.topdown import MASK_SIZE, METRES_PER_PIXEL
 from sim_backend.errors import DatasetError
 from sim_backend.geometry import (
     perimeter_length,

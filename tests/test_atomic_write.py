@@ -1,4 +1,4 @@
-"""The one atomic-write helper (hardware.files) and the writers that use it: modes follow the
+"""The one atomic-write helper (pushbot_base.files) and the writers that use it: modes follow the
 umask, durable writes fsync, a failure leaves the old file and no temporary file behind."""
 
 from __future__ import annotations
@@ -12,7 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hardware.files import atomic_write, atomic_write_bytes, atomic_write_json, atomic_write_text
+from pushbot_base.files import (
+    atomic_write,
+    atomic_write_bytes,
+    atomic_write_json,
+    atomic_write_text,
+)
 
 
 @contextlib.contextmanager
@@ -232,13 +237,13 @@ def test_the_manifest_ignores_a_temporary_shard_left_by_a_kill(tmp_path):
 
 
 def _current_umask() -> int:
-    from hardware.files import current_umask
+    from pushbot_base.files import current_umask
 
     return current_umask()
 
 
 def test_current_umask_reads_without_changing_it():
-    from hardware.files import current_umask
+    from pushbot_base.files import current_umask
 
     with umask(0o027):
         assert current_umask() == 0o027
@@ -347,13 +352,13 @@ def test_checkpoints_curves_and_plots_follow_the_umask(tmp_path, monkeypatch):
 
 
 def test_no_writer_keeps_its_own_rename():
-    """Every write-then-rename in the layers below the CLI goes through hardware.files."""
+    """Every write-then-rename in the layers below the CLI goes through pushbot_base.files."""
     root = Path(__file__).resolve().parent.parent
     offenders = []
-    for folder in ("hardware", "sim_backend", "calibration", "pushbot"):
+    for folder in ("pushbot_base", "hardware", "sim_backend", "calibration", "pushbot"):
         for path in (root / folder).rglob("*.py"):
             rel = path.relative_to(root).as_posix()
-            if rel == "hardware/files.py" or rel.startswith(("pushbot/cli", "pushbot/rig/")):
+            if rel == "pushbot_base/files.py" or rel.startswith(("pushbot/cli", "pushbot/rig/")):
                 continue
             if rel == "pushbot/demo.py":
                 continue

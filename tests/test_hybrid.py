@@ -80,7 +80,7 @@ def test_hybrid_trains_from_an_anp_and_plans_through_the_predictor(
     from pushbot.bench.affordance import simulated_priors
 
     priors = simulated_priors("rect_10x8", 12, 0)
-    from hardware.topdown import METRES_PER_PIXEL
+    from pushbot_base.topdown import METRES_PER_PIXEL
 
     predictor.set_object(priors["mask"], METRES_PER_PIXEL, priors["starts"], priors["ends"],
                          priors["outcomes"])  # fmt: skip

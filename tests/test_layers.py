@@ -1,7 +1,8 @@
-"""The direction of imports between the four layers, and the shape of the `pushbot` package.
+"""The direction of imports between the layers, and the shape of the `pushbot` package.
 
-`hardware` is the bottom layer and imports none of ours; `sim_backend` and `calibration` may
-import `hardware` only (never `pushbot`, and not each other); `pushbot` composes all three. Every
+`pushbot_base` (files, progress bars, the top-down grid) is under everything and imports none of
+ours; `hardware` may import `pushbot_base` only; `sim_backend` and `calibration` may import those
+two (never `pushbot`, and not each other); `pushbot` composes them all. Every
 import counts, wherever it sits: at the top, inside a function (a lazy import), under
 `if TYPE_CHECKING:`, or as `importlib.import_module("...")` with a literal name. A real rig's code
 path does not load pybullet. See `docs/architecture.md`.
@@ -19,10 +20,11 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-LAYERS = ("hardware", "sim_backend", "calibration", "pushbot")
+LAYERS = ("pushbot_base", "hardware", "sim_backend", "calibration", "pushbot")
 
 #: Layer -> the layers of ours it must never import.
 FORBIDDEN: dict[str, frozenset[str]] = {
+    "pushbot_base": frozenset({"hardware", "sim_backend", "calibration", "pushbot"}),
     "hardware": frozenset({"sim_backend", "calibration", "pushbot"}),
     "sim_backend": frozenset({"pushbot", "calibration"}),
     "calibration": frozenset({"pushbot", "sim_backend"}),

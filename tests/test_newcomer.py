@@ -132,8 +132,8 @@ def test_messages_name_one_range_and_the_real_problem(tmp_path):
 
 
 def test_json_reports_are_strict_even_when_every_trial_tipped(tmp_path):
-    from hardware.files import strict_json
     from pushbot.eval.planning import Protocol, aggregate, markdown_table
+    from pushbot_base.files import strict_json
     from sim_backend.shapes import get_shape
 
     protocol = Protocol(shapes=(get_shape("cross_12"),), planners=("proposed",), targets=1,

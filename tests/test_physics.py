@@ -249,7 +249,7 @@ def traced_outline(name: str, vertices: int = 200) -> np.ndarray:
     pixel contour followed, `vertices` points along it (metres, CCW)."""
     import cv2
 
-    from hardware.topdown import pixel_to_world
+    from pushbot_base.topdown import pixel_to_world
 
     size, mpp = 600, 0.0004
     mask = rasterize_polygon(get_shape(name).vertices, mpp, size)

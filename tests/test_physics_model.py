@@ -135,7 +135,7 @@ def test_priors_that_cannot_identify_the_object_are_refused_in_one_line(case, me
 
 def test_the_physics_predictor_answers_in_the_planners_frame():
     """Mask and priors as the planner gives them (mask centred on the frame's origin)."""
-    from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
+    from pushbot_base.topdown import MASK_SIZE, METRES_PER_PIXEL
 
     vertices = BOX + np.array([0.004, -0.002])  # the object a little off the mask's centre
     mask = rasterize_polygon(vertices, METRES_PER_PIXEL, MASK_SIZE)

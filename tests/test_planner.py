@@ -119,8 +119,8 @@ def test_mask_contour_is_counter_clockwise_on_the_outline():
 
 
 def test_prior_pushes_near_the_workspace_edge_turn_inward():
-    from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
     from pushbot.planning.trial import View, plan_prior
+    from pushbot_base.topdown import MASK_SIZE, METRES_PER_PIXEL
 
     centre = (0.50, 0.0)  # the object 5 cm from the box's +x edge (x up to 0.55)
     vertices = get_shape("rect_10x8").vertices + centre

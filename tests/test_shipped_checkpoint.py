@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from hardware.topdown import METRES_PER_PIXEL
 from pushbot.bench.affordance import simulated_priors
 from pushbot.model.affordance import AffordancePredictor, representative_actions
 from pushbot.model.checkpoint import load_checkpoint, shipped_checkpoint
+from pushbot_base.topdown import METRES_PER_PIXEL
 
 
 def test_the_shipped_checkpoint_is_small_and_loads_on_cpu() -> None:

@@ -14,7 +14,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from hardware.topdown import MASK_SIZE
+from pushbot_base.topdown import MASK_SIZE
 from sim_backend.properties import CONFIGURATIONS_PER_SHAPE, draw_configurations
 from sim_backend.shapes import get_shape
 from sim_backend.shards import dataset_info, unpack_mask

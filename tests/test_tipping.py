@@ -32,7 +32,7 @@ def test_a_trial_whose_object_tipped_is_a_failure_and_no_trial_is_null():
     assert stats["mean_accumulated_movement_m"] == (0.31 + 0.2) / 2
     empty = _stats([], 14)
     assert empty["success_rate"] is None and empty["trials"] == 0
-    from hardware.files import strict_json
+    from pushbot_base.files import strict_json
 
     text = strict_json({"a": empty, "b": float("nan")})
     assert "NaN" not in text and json.loads(text)["b"] is None

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
-from hardware.topdown import METRES_PER_PIXEL
 from pushbot.cli import main
+from pushbot_base.topdown import METRES_PER_PIXEL
 from sim_backend.geometry import rasterize_polygon, transform_points
 from sim_backend.shapes import load_polygon_file
 

@@ -18,12 +18,12 @@ from pushbot.model.affordance import make_actions, representative_actions
 from pushbot.model.checkpoint import checkpoint_label
 from pushbot.model.predictors import PHYSICS, load_predictor
 from pushbot.model.representation import centroid_displacement, mask_centroid
+from pushbot_base.topdown import MASK_SIZE, METRES_PER_PIXEL
 from sim_backend.geometry import perimeter_points, rasterize_polygon, transform_points
 from sim_backend.physics import PushWorld
 from sim_backend.planar import DATASET_SETTINGS
 from sim_backend.properties import draw_configurations
 from sim_backend.shapes import get_shape
-from sim_backend.simpush import MASK_SIZE, METRES_PER_PIXEL
 
 BENCH_SHAPE = "star5_12"
 TARGET_MS = 150.0

@@ -7,10 +7,10 @@ from typing import Any
 
 import numpy as np
 
-from hardware.topdown import METRES_PER_PIXEL
 from pushbot.bench.affordance import BENCH_SHAPE, simulated_priors
 from pushbot.model.affordance import AffordancePredictor
 from pushbot.planning.planner import build_map, choose
+from pushbot_base.topdown import METRES_PER_PIXEL
 
 TARGET_MS = 20.0
 

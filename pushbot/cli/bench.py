@@ -6,8 +6,8 @@ import argparse
 from pathlib import Path
 
 from hardware.errors import InvalidInputError
-from hardware.files import strict_json
 from pushbot.cli.common import Formatter, Subparsers, add_group, check_positive
+from pushbot_base.files import strict_json
 
 
 def register(groups: Subparsers) -> None:

@@ -7,8 +7,8 @@ import glob
 from pathlib import Path
 
 from hardware.errors import InvalidInputError
-from hardware.files import strict_json
 from pushbot.cli.common import Formatter, Subparsers, add_group
+from pushbot_base.files import strict_json
 
 
 def register(groups: Subparsers) -> None:

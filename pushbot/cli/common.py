@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from hardware.errors import InvalidInputError
-from hardware.files import atomic_write_text, strict_json
+from pushbot_base.files import atomic_write_text, strict_json
 
 #: A user mistake: one line on stderr.
 EXIT_USAGE = 2

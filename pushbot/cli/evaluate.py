@@ -7,7 +7,6 @@ import argparse
 from pathlib import Path
 
 from hardware.errors import InvalidInputError
-from hardware.files import strict_json
 from pushbot.cli.common import (
     Formatter,
     Subparsers,
@@ -17,6 +16,7 @@ from pushbot.cli.common import (
     write_json,
     write_report,
 )
+from pushbot_base.files import strict_json
 
 
 def register(groups: Subparsers) -> None:

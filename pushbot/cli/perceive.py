@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hardware.files import strict_json
 from pushbot.cli.common import Formatter, Subparsers, table_point
+from pushbot_base.files import strict_json
 
 
 def register(groups: Subparsers) -> None:

@@ -6,7 +6,6 @@ import argparse
 from pathlib import Path
 
 from hardware.errors import InvalidInputError
-from hardware.files import strict_json
 from pushbot.cli.common import (
     NOMINAL_MOUNT_HELP,
     Formatter,
@@ -17,6 +16,7 @@ from pushbot.cli.common import (
     table_point,
     write_json,
 )
+from pushbot_base.files import strict_json
 
 
 def register(groups: Subparsers) -> None:

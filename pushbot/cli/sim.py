@@ -6,8 +6,8 @@ import argparse
 import math
 from pathlib import Path
 
-from hardware.files import strict_json
 from pushbot.cli.common import Formatter, Subparsers, add_group
+from pushbot_base.files import strict_json
 
 
 def register(groups: Subparsers) -> None:

@@ -116,7 +116,7 @@ def _scored(frames: list[dict]) -> dict:
 def evaluate_masks(data: Path = DEFAULT_DATA, show_progress: bool = True) -> dict:
     """Image-mask IoU on the tuning frames and on the held-out frames, with colour and depth
     only; and leave-one-out over all frames for the colour parameters."""
-    from hardware.progress import progress_bar
+    from pushbot_base.progress import progress_bar
 
     config = PerceptionConfig(TABLETOP_WORKSPACE)
     sets = {name: load_frames(data / name) for name in (TUNE_SET, SCORE_SET)}
@@ -172,7 +172,7 @@ def mask_figure(data: Path, path: Path) -> None:
     """Every real frame's crop around its objects, coloured by agreement with the source's
     mask: white both, magenta ours only, green theirs only; each object's outline in its own
     colour. Tuned frames on the top row, held-out frames below."""
-    from hardware.files import atomic_write_bytes
+    from pushbot_base.files import atomic_write_bytes
 
     config = PerceptionConfig(TABLETOP_WORKSPACE)
     rows = []

@@ -19,10 +19,10 @@ from typing import Any
 import numpy as np
 
 from hardware.errors import InvalidInputError
-from hardware.files import atomic_write
-from hardware.progress import progress_bar
 from pushbot.model.catalogue import PLANNER_NAMES
 from pushbot.planning.planner import DEFAULT_CONFIG, PlannerConfig
+from pushbot_base.files import atomic_write
+from pushbot_base.progress import progress_bar
 from sim_backend.errors import SimulationError
 from sim_backend.properties import draw_configurations
 from sim_backend.shapes import Shape

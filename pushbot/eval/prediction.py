@@ -17,7 +17,6 @@ import numpy as np
 import torch
 
 from hardware.errors import InvalidInputError
-from hardware.progress import progress_bar
 from pushbot.model.checkpoint import LoadedModel, Normalisation, load_checkpoint
 from pushbot.model.physics_features import attach_physics
 from pushbot.model.registry import REFERENCES
@@ -31,6 +30,7 @@ from pushbot.model.tuples import (
     shard_seed,
     shard_tuples,
 )
+from pushbot_base.progress import progress_bar
 
 REFERENCE_NORMALISATION = Normalisation(translation_m=1.0, rotation_rad=1.0)
 

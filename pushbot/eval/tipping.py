@@ -69,7 +69,7 @@ def evaluate_tipping(
     rows: list[dict[str, Any]] = []
     bar = None
     if progress:
-        from hardware.progress import progress_bar
+        from pushbot_base.progress import progress_bar
 
         bar = progress_bar(total=len(tasks), desc="configurations", unit="config")
     pool = mp.get_context("fork").Pool(workers) if workers > 1 else None

@@ -19,10 +19,10 @@ from typing import Any
 import torch
 
 from hardware.errors import InvalidInputError
-from hardware.files import atomic_write
 from pushbot.errors import CheckpointError
 from pushbot.model.registry import TRAINABLE, PushModel
 from pushbot.model.representation import RepresentationConfig
+from pushbot_base.files import atomic_write
 
 FORMAT = "pushbot-affordance"
 VERSION = 1

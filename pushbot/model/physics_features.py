@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 
-from hardware.files import atomic_write_bytes
 from pushbot.model.physics import fit_mechanics, predict_mechanics
 from pushbot.model.representation import RepresentationConfig, rotate_vectors
 from pushbot.model.tuples import (
@@ -30,6 +29,7 @@ from pushbot.model.tuples import (
     shard_seed,
     shard_tuples,
 )
+from pushbot_base.files import atomic_write_bytes
 from sim_backend.errors import DatasetError
 
 #: Bumped whenever the physics model's predictions change: older caches are refused.
@@ -97,7 +97,7 @@ def build_cache(
     progress: bool = True,
 ) -> dict[str, int]:
     """Fit ``tuples`` tuples of every shard of ``split``; resumable (kept shards are skipped)."""
-    from hardware.progress import progress_bar
+    from pushbot_base.progress import progress_bar
 
     tasks = [(Path(directory), shape, config, path, tuples, seed)
              for shape, config, path in select_shards(Path(directory), split)]  # fmt: skip

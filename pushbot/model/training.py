@@ -25,8 +25,6 @@ from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
 from hardware.errors import InvalidInputError
-from hardware.files import atomic_write
-from hardware.progress import progress_bar
 from pushbot.errors import CheckpointError
 from pushbot.model.checkpoint import (
     Normalisation,
@@ -46,6 +44,8 @@ from pushbot.model.tuples import (
     select_shards,
     stream_tuples,
 )
+from pushbot_base.files import atomic_write
+from pushbot_base.progress import progress_bar
 from sim_backend.errors import DatasetError
 
 VALIDATION_TUPLES_PER_CONFIG = 10

@@ -19,7 +19,6 @@ import pyarrow.parquet as pq
 
 from calibration.outline import mask_contour
 from hardware.errors import InvalidInputError
-from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
 from pushbot.model.representation import (
     RepresentationConfig,
     centroid_displacement,
@@ -28,6 +27,7 @@ from pushbot.model.representation import (
     rotate_vectors,
     to_crop_frame,
 )
+from pushbot_base.topdown import MASK_SIZE, METRES_PER_PIXEL
 from sim_backend.errors import DatasetError
 from sim_backend.shards import read_manifest, unpack_mask
 

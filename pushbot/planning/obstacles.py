@@ -11,7 +11,7 @@ from shapely import prepared
 from shapely.geometry import LineString, MultiPoint, Polygon
 from shapely.ops import unary_union
 
-from hardware.topdown import pixel_to_world
+from pushbot_base.topdown import pixel_to_world
 
 
 def outline(found: Any) -> Any:

@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 
-from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
 from pushbot.model.representation import centroid_displacement
 from pushbot.planning.planner import AffordanceMap, rotation
 from pushbot.planning.trial import PUSH_LENGTH_M, View
+from pushbot_base.topdown import MASK_SIZE, METRES_PER_PIXEL
 from sim_backend.errors import SimulationError
 from sim_backend.geometry import rasterize_polygon, transform_points
 from sim_backend.physics import PushWorld

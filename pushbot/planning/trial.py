@@ -16,7 +16,6 @@ import numpy as np
 
 from calibration.outline import mask_contour
 from hardware.errors import InvalidInputError
-from hardware.topdown import METRES_PER_PIXEL
 from pushbot.errors import PathBlockedError
 from pushbot.model.affordance import make_actions
 from pushbot.model.catalogue import PLANNERS
@@ -33,6 +32,7 @@ from pushbot.planning.planner import (
     rotation,
     set_outcomes,
 )
+from pushbot_base.topdown import METRES_PER_PIXEL
 from sim_backend.errors import SimulationError
 from sim_backend.geometry import perimeter_points
 from sim_backend.planar import wrap_angle

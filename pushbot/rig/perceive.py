@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from hardware.errors import InvalidInputError
-from hardware.files import current_umask, removed_if_new, strict_json
+from pushbot_base.files import current_umask, removed_if_new, strict_json
 
 PERCEIVE_OUTPUTS = ("mask_topdown.png", "mask_image.png", "object.json", "objects.json",
                     "objects_topdown.png", "objects_image.png", "overlay.png")  # fmt: skip

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 
 from calibration.outline import mask_contour
-from hardware.topdown import METRES_PER_PIXEL
 from pushbot.planning.planner import AffordanceMap, rotation
+from pushbot_base.topdown import METRES_PER_PIXEL
 
 #: Drawn just above the table so it is not hidden in it.
 LIFT_M = 0.002

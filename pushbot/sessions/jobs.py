@@ -14,7 +14,6 @@ import numpy as np
 
 from hardware.config import RigConfig
 from hardware.errors import ChoiceError
-from hardware.files import removed_if_new
 from pushbot.errors import ObjectUnfitError
 from pushbot.planning.rig_table import RigTable
 from pushbot.rig.build import build_rig, camera_mount, load_rig_config
@@ -29,6 +28,7 @@ from pushbot.sessions.runners import (
     prepare_session,
     trial_session,
 )
+from pushbot_base.files import removed_if_new
 
 
 def connected_table(config: RigConfig | Path) -> tuple[Any, RigTable]:

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from hardware.errors import InvalidInputError
-from hardware.files import atomic_write, atomic_write_bytes, strict_json
+from pushbot_base.files import atomic_write, atomic_write_bytes, strict_json
 
 META_FILE = "session.json"
 LOG_FILE = "pushes.jsonl"

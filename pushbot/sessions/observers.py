@@ -76,7 +76,7 @@ class ProgressObserver(Observer):
     """A progress bar over a session's pushes."""
 
     def __init__(self, total: int, desc: str) -> None:
-        from hardware.progress import progress_bar
+        from pushbot_base.progress import progress_bar
 
         self.bar = progress_bar(total=total, desc=desc, unit="push")
 
