@@ -1,50 +1,45 @@
-"""One RGB-D frame to the object's top-down mask, image mask and table pose (paper §5.4).
+"""One RGB-D frame to every object on the table, each with its top-down mask, image mask and
+table pose (paper §5.4).
 
-depth -> points (camera) -> world -> table plane (RANSAC, not assumed at z = 0) -> table frame
--> workspace crop -> points above the table -> orthographic projection at the simulator's
-metres-per-pixel -> cleaned mask (holes, specks, the parts of one object joined) -> pose.
+depth -> points (camera) -> world -> table plane (`table_plane`) -> table frame -> workspace
+crop -> points above the table -> instances -> orthographic projection at the simulator's
+metres-per-pixel (`grid`) -> cleaned mask (holes, specks, the parts of one object joined) ->
+pose (`pose`); the object to push is chosen among them (`choice`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 from scipy import ndimage
 
-from calibration.pointcloud import (
-    check_depth,
-    dense_planes,
-    dense_points,
-    fit_plane,
-    percentile,
-    table_frame,
-)
+from calibration.choice import TableObjects
+from calibration.grid import cell_counts, clean, flat_cells, rasterise
+from calibration.objects import Perception
+from calibration.pointcloud import check_depth, dense_planes, percentile
+from calibration.pose import cells_pose
 from calibration.segmentation import (
     COLOUR_SAMPLE_STRIDE,
     MIN_SEED_PX,
     SQUARE5,
     TableColour,
     as_u8,
-    fill_holes,
     object_pixels,
     object_region,
     split_instances,
 )
-from hardware.errors import InvalidInputError, NoObjectThereError, SeveralObjectsError
+from calibration.table_plane import fit_table
+from hardware.errors import InvalidInputError
 from hardware.types import Intrinsics
-from pushbot_base.topdown import MASK_SIZE, METRES_PER_PIXEL, pixel_to_world
+from pushbot_base.topdown import MASK_SIZE, METRES_PER_PIXEL
 
-#: The table plane is fitted on every 4th pixel in each direction.
-PLANE_STRIDE = 4
 #: The segmentation works in the image rectangle around what rises above the table, this
 #: much wider (px); that rectangle is found from every `COARSE_STRIDE`-th pixel.
 REGION_MARGIN_PX = 12
 COARSE_STRIDE = 2
-#: A pick must fall within this distance of an object's top-down mask (m).
-PICK_TOLERANCE_M = 0.03
 #: The object's height is this percentile of its points' heights (flying pixels above it).
 TOP_PERCENTILE = 99
 
@@ -102,76 +97,6 @@ class PerceptionConfig:
         return ((x0 + x1) / 2, (y0 + y1) / 2)
 
 
-@dataclass(eq=False)
-class Perception:
-    """What one frame shows: the object's masks and pose, and the table they are measured on."""
-
-    mask_topdown: np.ndarray  # (size, size) uint8 0/1, row 0 = +y edge, centred on `centre`
-    mask_image: np.ndarray  # (H, W) uint8 0/255, the object's pixels in the camera image
-    pose: np.ndarray  # (x, y, θ) of the mask centroid and principal axis, table frame
-    area_m2: float
-    extent_m: tuple[float, float]  # length, width along / across the principal axis
-    height_m: float  # the object's top above the table plane (99th percentile of its points)
-    T_world_table: np.ndarray
-    centre: tuple[float, float]
-    metres_per_pixel: float
-    stats: dict[str, float] = field(default_factory=dict)
-    workspace: tuple[float, float, float, float] | None = None
-    #: Its place among the frame's objects (0 = the largest), and the others (once chosen).
-    index: int = 0
-    others: list[Perception] = field(default_factory=list, repr=False)
-
-    def distance_to(self, xy: tuple[float, float]) -> float:
-        """From the table point `xy` to the nearest cell of the top-down mask (0 inside; m)."""
-        rows, cols = np.nonzero(self.mask_topdown)
-        cells = pixel_to_world(np.stack([rows, cols], 1), self.metres_per_pixel,
-                               self.mask_topdown.shape[0], self.centre)  # fmt: skip
-        gaps = np.linalg.norm(cells - np.asarray(xy, dtype=float), axis=1)
-        return max(0.0, float(gaps.min()) - self.metres_per_pixel / 2)
-
-    def is_whole(self) -> bool:
-        """Wholly in the camera's view and the workspace."""
-        try:
-            self.check_whole()
-        except InvalidInputError:
-            return False
-        return True
-
-    def check_whole(self) -> None:
-        """Refuse an object cut off by the camera's view or the workspace (a wrong pose)."""
-        image = self.mask_image
-        border = np.concatenate([image[0], image[-1], image[:, 0], image[:, -1]])
-        if border.any():
-            raise InvalidInputError(
-                "the object is cut off by the edge of the camera's view: move the camera or the "
-                "object"
-            )
-        if self.workspace is not None and _touches_edge(self.mask_topdown, self.workspace,
-                                                        self.metres_per_pixel, self.centre):
-            raise InvalidInputError(
-                "the object touches the workspace edge: move it inward or widen the workspace"
-            )
-
-    def summary(self) -> dict:
-        x, y, th = (float(v) for v in self.pose)
-        return {
-            "pose": {"x_m": x, "y_m": y, "theta_deg": math.degrees(th)},
-            "area_m2": self.area_m2,
-            "extent_m": {"length": self.extent_m[0], "width": self.extent_m[1]},
-            "height_m": self.height_m,
-            "mask": {
-                "size": int(self.mask_topdown.shape[0]),
-                "metres_per_pixel": self.metres_per_pixel,
-                "centre_m": list(self.centre),
-                "pixels": int(self.mask_topdown.sum()),
-            },
-            "image_mask_pixels": int((self.mask_image > 0).sum()),
-            "T_world_table": self.T_world_table.tolist(),
-            "table_height_m": float(self.T_world_table[2, 3]),
-            **self.stats,
-        }
-
-
 def perceive_objects(
     depth: np.ndarray,
     intrinsics: Intrinsics,
@@ -192,7 +117,8 @@ def perceive_objects(
         )
     inlier_fraction = float("nan")
     if T_world_table is None:
-        T_world_table, inlier_fraction = _fit_table(depth, intrinsics, T_world_camera, config)
+        T_world_table, inlier_fraction = fit_table(depth, intrinsics, T_world_camera,
+                                                   config.workspace, config.plane_distance)
     T_table_camera = np.linalg.inv(T_world_table) @ T_world_camera
     region, model = _first_look(depth, colour, intrinsics, T_table_camera, config)
     # every pixel, in the region only
@@ -208,8 +134,10 @@ def perceive_objects(
     crop_labels = split_instances(pixels, z, crop, config, min_pixels)
     cells = np.full(z.size, -1, np.int32)
     inside = np.flatnonzero(in_box)
-    cells[inside] = _flat_cells(x.ravel()[inside], y.ravel()[inside], config)
-    frame = _FramePoints(z.ravel(), cells, _counts(cells, config), region, config, T_world_table)
+    cells[inside] = flat_cells(x.ravel()[inside], y.ravel()[inside], config.size,
+                               config.metres_per_pixel, config.centre)
+    frame = _FramePoints(z.ravel(), cells, cell_counts(cells, config.size), region, config,
+                         T_world_table)
     objects: list[Perception] = []
     pixels_of: dict[int, np.ndarray] = {}  # each object's pixels (`frame.pixel_index`)
     r0, c0 = region[0].start, region[1].start
@@ -253,95 +181,11 @@ def perceive(
     return table.choose(pick, largest)
 
 
-@dataclass
-class TableObjects:
-    """What one frame shows: every object on the table (largest first) and the table."""
-
-    objects: list[Perception]
-    T_world_table: np.ndarray
-    used_colour: bool
-    #: The one `choose` chose, once it has.
-    chosen: Perception | None = None
-
-    def choose(
-        self,
-        pick: tuple[float, float] | None = None,
-        largest: bool = False,
-        tolerance: float = PICK_TOLERANCE_M,
-    ) -> Perception:
-        """The object at `pick` (table frame, within `tolerance`), the largest, or the only one
-        wholly in view; checked whole (none wholly in view is refused as cut off, not as a
-        choice to make). The others are kept with it (`others`)."""
-        whole = [o for o in self.objects if o.is_whole()]
-        if pick is not None:
-            chosen = self.at(pick, tolerance)
-        elif largest:
-            chosen = (whole or self.objects)[0]
-        elif len(whole) <= 1:  # none whole: the largest's cut is refused (look elsewhere)
-            chosen = (whole or self.objects)[0]
-        else:
-            raise SeveralObjectsError(
-                f"{len(self.objects)} objects on the table: {self.listing()}; choose one "
-                "(--pick X,Y in the table frame, or --largest)"
-            )
-        chosen.check_whole()
-        chosen.others = [o for o in self.objects if o is not chosen]
-        self.chosen = chosen
-        return chosen
-
-    def at(self, xy: tuple[float, float], tolerance: float = PICK_TOLERANCE_M) -> Perception:
-        """The object whose top-down mask is nearest `xy`, within `tolerance`, else refused."""
-        distances = [o.distance_to(xy) for o in self.objects]
-        best = int(np.argmin(distances))
-        if distances[best] > tolerance:
-            raise NoObjectThereError(
-                f"no object at ({xy[0]:.3f}, {xy[1]:.3f}) m (nearest {distances[best] * 100:.1f}"
-                f" cm away); the objects: {self.listing()}"
-            )
-        return self.objects[best]
-
-    def listing(self) -> str:
-        return "; ".join(
-            f"#{i + 1} at ({o.pose[0]:.3f}, {o.pose[1]:.3f}) m, {o.area_m2 * 1e4:.0f} cm²"
-            for i, o in enumerate(self.objects)
-        )
-
-    def union_image(self, objects: list[Perception] | None = None) -> np.ndarray:
-        """(H, W) uint8 0/255: the image masks of `objects` (default: every one) together."""
-        return union_image(self.objects if objects is None else objects, self.objects[0])
-
-
-def union_image(objects: list[Perception], like: Perception) -> np.ndarray:
-    """(H, W) uint8 0/255: the objects' image masks together (of `like`'s size)."""
-    out = np.zeros_like(like.mask_image)
-    for o in objects:
-        out |= o.mask_image
-    return out
-
-
 def _nothing_there(config: PerceptionConfig) -> InvalidInputError:
     return InvalidInputError(
         f"no object on the table in the workspace (nothing rises {config.min_height * 1000:.0f}"
         f" mm above it over {config.min_area * 1e4:.0f} cm^2)"
     )
-
-
-def _fit_table(
-    depth: np.ndarray, intrinsics: Intrinsics, T_world_camera: np.ndarray, config: PerceptionConfig
-) -> tuple[np.ndarray, float]:
-    x0, x1, y0, y1 = config.workspace
-    sample = dense_points(depth, intrinsics, T_world_camera, PLANE_STRIDE).reshape(-1, 3)
-    in_box = (
-        (sample[:, 0] >= x0) & (sample[:, 0] <= x1) & (sample[:, 1] >= y0) & (sample[:, 1] <= y1)
-    )
-    if in_box.sum() < 100:
-        raise InvalidInputError(
-            f"the workspace {config.workspace} holds {int(in_box.sum())} sampled depth points: "
-            "is the camera pose right?"
-        )
-    normal, offset, inlier_fraction = fit_plane(sample[in_box], config.plane_distance)
-    _check_table(normal, offset, T_world_camera)
-    return table_frame(normal, offset), inlier_fraction
 
 
 def _in_workspace(x: np.ndarray, y: np.ndarray, z: np.ndarray, config: PerceptionConfig
@@ -426,14 +270,15 @@ def _one_object(index: np.ndarray, mask_image: np.ndarray, frame: _FramePoints
     r0, c0 = max(int(rows.min()) - 3, 0), max(int(cols.min()) - 3, 0)
     box = (slice(r0, min(int(rows.max()) + 4, config.size)),
            slice(c0, min(int(cols.max()) + 4, config.size)))  # fmt: skip
-    cleaned = _clean(_rasterise(rows - r0, cols - c0, frame.seen[box]), config)
+    cleaned = clean(rasterise(rows - r0, cols - c0, frame.seen[box]), config.min_area,
+                    config.metres_per_pixel)
     if cleaned is None:
         return None
     mask = np.zeros((config.size, config.size), np.uint8)
     mask[box] = cleaned
     rows, cols = np.nonzero(cleaned)
-    pose, extent = _cells_pose(rows + r0, cols + c0, config.size, config.metres_per_pixel,
-                               config.centre)  # fmt: skip
+    pose, extent = cells_pose(rows + r0, cols + c0, config.size, config.metres_per_pixel,
+                              config.centre)  # fmt: skip
     z = frame.heights[index]
     above = z > config.min_height
     return Perception(
@@ -487,120 +332,3 @@ def _gap_px(big: Perception, piece: Perception) -> float:
     box = (slice(y, y + h), slice(x, x + w))
     distance = cv2.distanceTransform(1 - big.mask_topdown[box], cv2.DIST_L2, 5)
     return float(distance[piece.mask_topdown[box] > 0].min())
-
-
-#: The table may tilt this much from the world's horizontal (the world is the robot's base).
-MAX_TABLE_TILT_DEG = 20.0
-
-
-def _check_table(normal: np.ndarray, offset: float, T_world_camera: np.ndarray) -> None:
-    """Refuse a plane that cannot be the table under this camera (a wrong or inverted pose)."""
-    tilt = math.degrees(math.acos(min(1.0, abs(float(normal[2])))))
-    if tilt > MAX_TABLE_TILT_DEG:
-        raise InvalidInputError(
-            f"the dominant plane is tilted {tilt:.0f}° from the world's horizontal: is the camera "
-            "pose T_world_camera (not its inverse), with the world's z up?"
-        )
-    if float(normal @ T_world_camera[:3, 3]) + offset <= 0:
-        raise InvalidInputError(
-            "the camera is below the table plane: is the camera pose T_world_camera, not its "
-            "inverse?"
-        )
-
-
-def _flat_cells(x: np.ndarray, y: np.ndarray, config: PerceptionConfig) -> np.ndarray:
-    """row * size + col of each point's (x, y) mask cell; -1 outside the mask."""
-    cx, cy = config.centre
-    half, scale = config.size / 2.0, 1.0 / config.metres_per_pixel
-    col = np.floor((x - np.float32(cx)) * np.float32(scale) + np.float32(half)).astype(np.int32)
-    row = np.floor((np.float32(cy) - y) * np.float32(scale) + np.float32(half)).astype(np.int32)
-    ok = (col >= 0) & (col < config.size) & (row >= 0) & (row < config.size)
-    row *= config.size
-    row += col
-    row[~ok] = -1
-    return row
-
-
-def _counts(flat: np.ndarray, config: PerceptionConfig) -> np.ndarray:
-    n = config.size * config.size
-    return np.bincount(flat[flat >= 0], minlength=n).reshape(config.size, config.size)
-
-
-def _rasterise(rows: np.ndarray, cols: np.ndarray, seen: np.ndarray) -> np.ndarray:
-    """The object's cells in a box of the grid, from its points' cells (`rows`, `cols` in the
-    box) and the points `seen` in each of the box's cells. A cell is the object's when most of
-    the points seen in it are (an unbiased edge: a cell the object only grazes is mostly
-    table); a cell without table points (occluded) counts as soon as it has object points."""
-    height, width = seen.shape
-    on_object = np.bincount(rows * width + cols, minlength=height * width).reshape(seen.shape)
-    return as_u8((on_object > 0) & (2 * on_object >= seen))
-
-
-_CROSS3 = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
-
-
-def _clean(raw: np.ndarray, config: PerceptionConfig) -> np.ndarray | None:
-    """One object's top-down cells: small gaps closed, its largest part and the parts near it
-    (specks dropped), holes filled (the pushed outline is the outer one); None for a speck."""
-    closed = cv2.morphologyEx(raw, cv2.MORPH_CLOSE, _CROSS3)
-    count, labels = cv2.connectedComponents(closed, connectivity=8)  # (with stats: 2x slower)
-    blobs = np.bincount(labels.ravel(), minlength=count) >= (
-        config.min_area / config.metres_per_pixel**2
-    )
-    blobs[0] = False
-    if not blobs.any():
-        return None
-    body = np.take(blobs.astype(np.uint8), labels)
-    body = cv2.morphologyEx(body, cv2.MORPH_CLOSE, _CROSS3)
-    return fill_holes(body > 0).astype(np.uint8)
-
-
-def _touches_edge(
-    mask: np.ndarray,
-    workspace: tuple[float, float, float, float],
-    metres_per_pixel: float,
-    centre: tuple[float, float],
-) -> bool:
-    x0, x1, y0, y1 = workspace
-    rows, cols = np.nonzero(mask)
-    xy = pixel_to_world(np.stack([rows, cols], 1), metres_per_pixel, mask.shape[0], centre)
-    margin = 1.5 * metres_per_pixel
-    return bool(
-        (xy[:, 0] < x0 + margin).any()
-        or (xy[:, 0] > x1 - margin).any()
-        or (xy[:, 1] < y0 + margin).any()
-        or (xy[:, 1] > y1 - margin).any()
-    )
-
-
-def mask_pose(
-    mask: np.ndarray, metres_per_pixel: float, centre: tuple[float, float]
-) -> tuple[np.ndarray, tuple[float, float]]:
-    """Centroid and principal-axis angle θ in [-90°, 90°) of a top-down mask, and its extent."""
-    rows, cols = np.nonzero(mask)
-    return _cells_pose(rows, cols, mask.shape[0], metres_per_pixel, centre)
-
-
-def _cells_pose(
-    rows: np.ndarray, cols: np.ndarray, size: int, metres_per_pixel: float,
-    centre: tuple[float, float],
-) -> tuple[np.ndarray, tuple[float, float]]:
-    """`mask_pose` of the cells (`rows`, `cols`) of a `size`-cell mask."""
-    x, y = pixel_to_world(np.stack([rows, cols], 1), metres_per_pixel, size, centre).T
-    mean = np.array([x.mean(), y.mean()])
-    dx, dy = x - mean[0], y - mean[1]
-    if len(x) > 1:
-        cov = np.array([[dx @ dx, dx @ dy], [dx @ dy, dy @ dy]]) / (len(x) - 1)
-    else:
-        cov = np.eye(2)
-    values, vectors = np.linalg.eigh(cov)
-    axis = vectors[:, int(np.argmax(values))]
-    theta = math.atan2(axis[1], axis[0])
-    theta = (theta + math.pi / 2) % math.pi - math.pi / 2
-    c, s = math.cos(theta), math.sin(theta)
-    along, across = dx * c + dy * s, dy * c - dx * s
-    extent = (
-        float(np.ptp(along) + metres_per_pixel),
-        float(np.ptp(across) + metres_per_pixel),
-    )
-    return np.array([mean[0], mean[1], theta]), extent

@@ -1,7 +1,8 @@
 """The root of the project's exceptions and the device and input errors every layer shares.
 
-The simulator's own errors are in `sim_backend.errors`, the application's in `pushbot.errors`;
-all derive from `PushbotError`, which the CLI prints as one line (exit code 2).
+The simulator's own errors are in `sim_backend.errors`, perception's (the object to push must
+be chosen) in `calibration.errors`, the application's in `pushbot.errors`; all derive from
+`PushbotError`, which the CLI prints as one line (exit code 2).
 """
 
 from __future__ import annotations
@@ -17,19 +18,6 @@ class ConfigError(PushbotError):
 
 class InvalidInputError(PushbotError):
     """A user-supplied input (file, argument, polygon, frame) cannot be used."""
-
-
-class ChoiceError(InvalidInputError):
-    """The object to push must be chosen (again): several and none chosen, or none at the
-    point chosen."""
-
-
-class SeveralObjectsError(ChoiceError):
-    """Several objects are on the table and none was chosen."""
-
-
-class NoObjectThereError(ChoiceError):
-    """No object lies at the table point chosen."""
 
 
 class DependencyError(PushbotError):

@@ -13,7 +13,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 from shapely.geometry import Polygon
 
-from calibration.perception import PerceptionConfig, mask_pose, perceive
+from calibration.perception import PerceptionConfig, perceive
+from calibration.pose import mask_pose
 from calibration.tracking import RotationTracker
 from hardware.errors import InvalidInputError
 from hardware.types import Intrinsics
@@ -54,6 +55,7 @@ def test_several_objects_are_listed_and_one_is_chosen(tmp_path, capsys):
     assert main([*args, "--out", str(tmp_path / "none")]) == 2
     error = capsys.readouterr().err.strip()
     assert error.count("\n") == 0 and "5 objects on the table: #1 at (" in error
+    assert error.endswith("; choose one (--pick X,Y in the table frame, or --largest)")
     assert not any((tmp_path / "none").glob("*"))
     assert main([*args, "--out", str(tmp_path / "far"), "--pick", "0.1,0.1"]) == 2
     assert "no object at (0.100, 0.100) m" in capsys.readouterr().err

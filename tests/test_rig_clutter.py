@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from support import write_sim_config
 
-from hardware.errors import SeveralObjectsError
+from calibration.errors import SeveralObjectsError
 from pushbot.cli import main
 from pushbot.errors import PathBlockedError
 from pushbot.planning.rig_table import RigTable

@@ -55,13 +55,21 @@ def register(groups: Subparsers) -> None:
     perceive.set_defaults(run=_perceive)
 
 
+#: How to choose among several objects, in this command's flags.
+CHOOSE = "choose one (--pick X,Y in the table frame, or --largest)"
+
+
 def _perceive(args: argparse.Namespace) -> int:
+    from calibration.errors import SeveralObjectsError
     from pushbot.rig.perceive import perceive_files
 
-    summary, area_m2 = perceive_files(
-        args.depth, args.camera_pose, args.out, args.intrinsics, args.K, args.color,
-        args.workspace, args.min_height, args.previous, args.pick, args.largest,
-    )  # fmt: skip
+    try:
+        summary, area_m2 = perceive_files(
+            args.depth, args.camera_pose, args.out, args.intrinsics, args.K, args.color,
+            args.workspace, args.min_height, args.previous, args.pick, args.largest,
+        )  # fmt: skip
+    except SeveralObjectsError as exc:
+        raise exc.advised(CHOOSE) from None
     if args.json:
         print(strict_json(summary))
     else:

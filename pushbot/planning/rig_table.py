@@ -6,7 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from hardware.errors import ChoiceError, InvalidInputError, SeveralObjectsError
+from calibration.errors import ChoiceError, SeveralObjectsError
+from hardware.errors import InvalidInputError
 from hardware.look import still_frame
 from hardware.types import PushCommand, ToolPose
 from pushbot.errors import PathBlockedError
@@ -200,11 +201,9 @@ class RigTable:
             return objects.choose(tuple(self.chosen_xy))
         try:
             return objects.choose()
-        except SeveralObjectsError:
-            raise SeveralObjectsError(
-                f"{len(objects.objects)} objects on the table: {objects.listing()}; choose the "
-                "one to push (click it in the UI, or --pick X,Y)"
-            ) from None
+        except SeveralObjectsError as exc:
+            advice = "choose the one to push (click it in the UI, or --pick X,Y)"
+            raise exc.advised(advice) from None
 
     def push(self, contact: np.ndarray, normal: np.ndarray, angle: float, length: float) -> None:
         """One push, at the heights of the latest look's object."""

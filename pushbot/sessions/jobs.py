@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from calibration.errors import ChoiceError
 from hardware.config import RigConfig
-from hardware.errors import ChoiceError
 from pushbot.errors import ObjectUnfitError
 from pushbot.planning.rig_table import RigTable
 from pushbot.rig.build import build_rig, camera_mount, load_rig_config

@@ -289,7 +289,7 @@ class Operator:
 
     def object_at(self, xy: np.ndarray) -> bool:
         """Whether table point `xy` is on (within 3 cm of) an object the latest look saw."""
-        from calibration.perception import PICK_TOLERANCE_M
+        from calibration.choice import PICK_TOLERANCE_M
 
         seen = self.table.candidates
         if seen is None:

@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from calibration.errors import ChoiceError
 from calibration.pointcloud import dense_points
 from hardware.errors import (
-    ChoiceError,
     DeviceError,
     InvalidInputError,
     PushbotError,
@@ -377,7 +377,7 @@ def trial_session(
 
 def others_image(perception: Any) -> np.ndarray:
     """(H, W) uint8 0/255: the image masks of the objects other than the pushed one."""
-    from calibration.perception import union_image
+    from calibration.choice import union_image
 
     return union_image(perception.others, perception)
 
