@@ -11,8 +11,8 @@ import torch
 
 from pushbot.cli import main
 from pushbot.model.checkpoint import load_checkpoint
+from pushbot.model.loader import load_predictor
 from pushbot.model.physics_features import cache_path, cached_tuples, physics_features
-from pushbot.model.predictors import load_predictor
 from pushbot.model.representation import RepresentationConfig
 from pushbot.model.training import TrainConfig, to_torch, train
 from pushbot.model.tuples import PRIORS, collate, read_shard, select_shards, shard_tuples

@@ -11,8 +11,9 @@ import torch
 
 from hardware.errors import InvalidInputError
 from pushbot.errors import CheckpointError
+from pushbot.model.loader import load_predictor
 from pushbot.model.physics import fit_mechanics, predict_mechanics
-from pushbot.model.predictors import PhysicsPredictor, load_predictor
+from pushbot.model.predictors import PhysicsPredictor
 from pushbot.model.registry import REFERENCES
 from pushbot.model.training import to_torch
 from pushbot.model.tuples import PRIORS, collate, read_shard, select_shards, shard_tuples

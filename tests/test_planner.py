@@ -242,7 +242,7 @@ def test_a_trial_through_the_rigs_hardware_interfaces(predictor):
 def test_a_trial_with_the_physics_model_reaches_its_target_and_knows_the_pressure_centre():
     """The identified pressure centre, shown where it is on the object now, lies near the true
     centre of mass (table frame), with μ_c and c and their stds."""
-    from pushbot.model.predictors import load_predictor
+    from pushbot.model.loader import load_predictor
     from pushbot.planning.trial import Trial
 
     shape = get_shape("l_shape_18x8")
@@ -268,7 +268,7 @@ def test_the_plan_leaves_out_pushes_the_table_says_are_blocked():
     """A table that knows of other objects (`blocked`) has the pushes that would hit them left
     out of the plan; with every push blocked the plan is refused."""
     from pushbot.errors import PathBlockedError
-    from pushbot.model.predictors import load_predictor
+    from pushbot.model.loader import load_predictor
     from pushbot.planning.trial import Trial
 
     shape = get_shape("rect_10x8")

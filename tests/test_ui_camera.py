@@ -11,7 +11,7 @@ import pytest
 from support import free_port, wait_for
 from test_web_ui import browser, open_page  # noqa: F401  (browser: the shared fixture)
 
-from pushbot.model.predictors import load_predictor
+from pushbot.model.loader import load_predictor
 from pushbot.planning.sim_table import SimTable
 from pushbot.planning.trial import Trial, collect_priors
 from pushbot.rig.build import build_rig

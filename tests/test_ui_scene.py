@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from support import free_port
 
-from pushbot.model.predictors import load_predictor
+from pushbot.model.loader import load_predictor
 from pushbot.planning.sim_table import SimTable
 from pushbot.planning.trial import Trial, collect_priors
 from pushbot.rig.build import load_rig_config

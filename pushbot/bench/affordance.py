@@ -16,7 +16,8 @@ import torch
 
 from pushbot.model.affordance import make_actions, representative_actions
 from pushbot.model.checkpoint import checkpoint_label
-from pushbot.model.predictors import PHYSICS, load_predictor
+from pushbot.model.loader import load_predictor
+from pushbot.model.predictors import PHYSICS
 from pushbot.model.representation import centroid_displacement, mask_centroid
 from pushbot_base.topdown import MASK_SIZE, METRES_PER_PIXEL
 from sim_backend.geometry import perimeter_points, rasterize_polygon, transform_points

@@ -14,6 +14,7 @@ from typing import Any
 import torch
 
 from pushbot.model.checkpoint import build_model
+from pushbot.model.physics_features import physics_tuples
 from pushbot.model.registry import TRAINABLE
 from pushbot.model.representation import RepresentationConfig
 from pushbot.model.training import batches, compute_loss, fit_normalisation, to_torch
@@ -28,8 +29,8 @@ def run_bench(
     rep = RepresentationConfig()
     net = build_model(model, rep, "small")
     size = TRAINABLE[model].batch_size
-    physics = net.needs_physics
-    stream = batches(stream_tuples(chosen, rep, seed, physics=physics), size)
+    make = physics_tuples if net.needs_physics else None
+    stream = batches(stream_tuples(chosen, rep, seed, make=make), size)
     t0 = time.perf_counter()
     made = [collate(next(stream)) for _ in range(steps)]
     stream_s = time.perf_counter() - t0

@@ -220,7 +220,7 @@ def _planning(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         threshold_m=args.threshold,
     )
-    from pushbot.model.predictors import load_predictor
+    from pushbot.model.loader import load_predictor
 
     load_predictor(args.model, args.checkpoint)  # refuse a bad file or name before any trial
     report = evaluate_planning(protocol, workers=args.workers, progress=True)

@@ -52,7 +52,7 @@ _PREDICTOR: Any = None
 def _init_worker(model: str | None, checkpoint: Path | None) -> None:
     import torch
 
-    from pushbot.model.predictors import load_predictor
+    from pushbot.model.loader import load_predictor
 
     global _PREDICTOR
     torch.set_num_threads(1)

@@ -16,6 +16,7 @@ import torch
 
 from hardware.errors import InvalidInputError
 from pushbot.model.checkpoint import LoadedModel, load_checkpoint
+from pushbot.model.predictors import PhysicsPredictor
 from pushbot.model.representation import crop_mask, mask_centroid, to_crop_frame
 from sim_backend.geometry import perimeter_points, pusher_path
 from sim_backend.planar import DATASET_SETTINGS, SimSettings
@@ -83,8 +84,6 @@ class AffordancePredictor:
         self._centre = np.zeros(2)
         self._physics = None
         if loaded.model.needs_physics:
-            from pushbot.model.predictors import PhysicsPredictor
-
             self._physics = PhysicsPredictor()
 
     @classmethod

@@ -147,3 +147,18 @@ def cached_tuples(
         t.physics_params = np.r_[rotate_vectors(params[:2].astype(np.float64), t.angle),
                                  params[2:]]  # fmt: skip
     return made
+
+
+def physics_tuples(
+    path: Path,
+    shape: str,
+    config: int,
+    cols: dict[str, np.ndarray],
+    count: int,
+    rng: np.random.Generator,
+    rep: RepresentationConfig,
+    rotate: bool,
+) -> list[PushTuple]:
+    """`cached_tuples` as a `pushbot.model.tuples.TupleMaker`, for the shard at `path`
+    (DIR/shards/<shape>/<config>.parquet)."""
+    return cached_tuples(path.parents[2], shape, config, cols, count, rng, rep, rotate)

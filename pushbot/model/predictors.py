@@ -1,15 +1,15 @@
-"""What the planner asks of a push predictor, the physics predictor, and choosing one by name.
+"""What the planner asks of a push predictor, and the physics predictor.
 
 A predictor is given an object (its top-down mask, centred on the frame's origin, and its prior
 pushes in that frame) and then answers for any batch of pushes with the mean and std of the mask
 centroid's motion (dx, dy in the frame's axes, dθ). ``AffordancePredictor`` does it with a
 trained network (:mod:`pushbot.model.affordance`), :class:`PhysicsPredictor` with the quasi-static
-model identified from the priors (:mod:`pushbot.model.physics`).
+model identified from the priors (:mod:`pushbot.model.physics`); :mod:`pushbot.model.loader`
+chooses one by name.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
@@ -84,27 +84,3 @@ class PhysicsPredictor:
         out = self.fit.as_dict()
         out["pressure_centre_m"] = [float(v) for v in self.fit.cop + self._centre]
         return out
-
-
-def load_predictor(model: str | None = None, checkpoint: Path | None = None) -> Any:
-    """``physics`` (no checkpoint), or the network in ``checkpoint`` (default: the shipped one);
-    a ``model`` name other than the checkpoint's is refused in one line."""
-    if model == PHYSICS:
-        if checkpoint is not None:
-            raise InvalidInputError("the physics model takes no checkpoint; drop --checkpoint")
-        return PhysicsPredictor()
-    from pushbot.errors import CheckpointError
-    from pushbot.model.affordance import AffordancePredictor
-    from pushbot.model.catalogue import TRAINABLE_SUMMARIES
-    from pushbot.model.checkpoint import checkpoint_label, load_checkpoint
-
-    if model is not None and model not in TRAINABLE_SUMMARIES:
-        raise InvalidInputError(f"unknown model {model!r}; one of {PHYSICS}, "
-                                f"{', '.join(TRAINABLE_SUMMARIES)}")  # fmt: skip
-
-    loaded = load_checkpoint(checkpoint)
-    if model is not None and loaded.name != model:
-        raise CheckpointError(
-            f"{checkpoint_label(checkpoint)}: holds model {loaded.name!r}, not {model!r}"
-        )
-    return AffordancePredictor(loaded)

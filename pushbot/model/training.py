@@ -34,6 +34,7 @@ from pushbot.model.checkpoint import (
     read_payload,
 )
 from pushbot.model.networks import ResNet50Stem, load_resnet50_weights
+from pushbot.model.physics_features import physics_tuples
 from pushbot.model.registry import TRAINABLE, Batch, Prediction, PushModel
 from pushbot.model.representation import RepresentationConfig
 from pushbot.model.tuples import (
@@ -143,7 +144,7 @@ def validate(
     model.eval()
     losses, t_err, r_err = [], [], []
     stream = stream_tuples(shards, rep, seed=12345, tuples_per_config=VALIDATION_TUPLES_PER_CONFIG,
-                           physics=model.needs_physics)  # fmt: skip
+                           make=physics_tuples if model.needs_physics else None)  # fmt: skip
     for chunk in batches(stream, batch_size):
         batch = to_torch(collate(chunk), norm, device)
         prediction = model(batch, priors=PRIORS)
@@ -297,7 +298,7 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     for epoch in range(start_epoch, cfg.epochs + 1):
         stream = stream_tuples(fit_shards, rep, seed=cfg.seed * 100_003 + epoch,
                                tuples_per_config=cfg.tuples_per_config,
-                               physics=model.needs_physics)  # fmt: skip
+                               make=physics_tuples if model.needs_physics else None)  # fmt: skip
         bar = progress_bar(total=per_epoch, desc=f"epoch {epoch}/{cfg.epochs}", unit="batch",
                            enabled=cfg.progress and rank == 0, leave=False)  # fmt: skip
         losses: list[float] = []

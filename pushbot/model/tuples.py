@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -207,6 +207,28 @@ def shard_tuples(
     return out
 
 
+#: One shard's tuples: (its path, shape, configuration, columns, count, rng, representation,
+#: rotate) -> the tuples.
+TupleMaker = Callable[
+    [Path, str, int, dict[str, np.ndarray], int, np.random.Generator, RepresentationConfig, bool],
+    list[PushTuple],
+]
+
+
+def plain_tuples(
+    path: Path,
+    shape: str,
+    config: int,
+    cols: dict[str, np.ndarray],
+    count: int,
+    rng: np.random.Generator,
+    rep: RepresentationConfig,
+    rotate: bool,
+) -> list[PushTuple]:
+    """`shard_tuples` as a `TupleMaker`: the shard's tuples without physics."""
+    return shard_tuples(cols, count, rng, rep, rotate=rotate)
+
+
 def stream_tuples(
     shards: list[tuple[str, int, Path]],
     config: RepresentationConfig,
@@ -214,30 +236,24 @@ def stream_tuples(
     tuples_per_config: int = TUPLES_PER_CONFIG,
     shuffle: bool = True,
     buffer_shards: int = 16,
-    physics: bool = False,
+    make: TupleMaker | None = None,
 ) -> Iterator[PushTuple]:
     """Every shard's tuples once, in an order fixed by ``seed``; memory: ``buffer_shards`` shards.
 
     With ``shuffle`` the shard order is permuted and tuples are mixed across a buffer of shards,
-    so a batch is not one object; without it the stream is in shard order (evaluation). With
-    ``physics`` the tuples are the shard's cached physics fits (``pushbot dataset physics``).
+    so a batch is not one object; without it the stream is in shard order (evaluation). ``make``
+    makes one shard's tuples (default ``plain_tuples``; the physics fits attached:
+    ``pushbot.model.physics_features.physics_tuples``).
     """
+    make = plain_tuples if make is None else make
     rng = np.random.default_rng(seed)
     order = rng.permutation(len(shards)) if shuffle else np.arange(len(shards))
     buffer: list[PushTuple] = []
     for n, index in enumerate(order, start=1):
         shape, cfg_index, path = shards[index]
         shard_rng = np.random.default_rng(shard_seed(seed, shape, cfg_index))
-        if physics:
-            from pushbot.model.physics_features import cached_tuples
-
-            # shards lie in DIR/shards/<shape>/<config>.parquet
-            buffer.extend(cached_tuples(path.parents[2], shape, cfg_index, read_shard(path),
-                                        tuples_per_config, shard_rng, config, shuffle))  # fmt: skip
-        else:
-            buffer.extend(
-                shard_tuples(read_shard(path), tuples_per_config, shard_rng, config, rotate=shuffle)
-            )
+        buffer.extend(make(path, shape, cfg_index, read_shard(path), tuples_per_config,
+                           shard_rng, config, shuffle))  # fmt: skip
         if len(buffer) >= buffer_shards * tuples_per_config or n == len(order):
             if shuffle:
                 buffer = [buffer[i] for i in rng.permutation(len(buffer))]

@@ -106,7 +106,7 @@ def trial_job(
     nominal_mount: bool = False,
 ) -> dict[str, Any]:
     """A recorded planning trial in `out` from the priors in `priors_dir`; its result."""
-    from pushbot.model.predictors import load_predictor
+    from pushbot.model.loader import load_predictor
     from pushbot.planning.planner import DEFAULT_CONFIG
 
     rig_config = load_rig_config(config)

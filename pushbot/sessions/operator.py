@@ -224,7 +224,8 @@ class Operator:
 
     def _predictor(self) -> Any:
         if self.model not in self._predictors:
-            from pushbot.model.predictors import PHYSICS, load_predictor
+            from pushbot.model.loader import load_predictor
+            from pushbot.model.predictors import PHYSICS
 
             self.say(f"loading model {self.model}")
             if self.model == PHYSICS:  # identified from the priors: no checkpoint
