@@ -1,5 +1,9 @@
 """Errors of the application layer (the device and input errors they build on are in
-`hardware.errors`; the simulator's in `sim_backend.errors`)."""
+`hardware.errors`; the simulator's in `sim_backend.errors`, perception's in
+`calibration.errors`).
+
+May import: hardware.
+"""
 
 from __future__ import annotations
 

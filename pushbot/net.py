@@ -1,5 +1,8 @@
 """Addresses the UI and the viewer serve on: which hosts are this machine only, how a URL names a
-host, and whether a port is free to listen on."""
+host, and whether a port is free to listen on.
+
+May import: hardware.
+"""
 
 from __future__ import annotations
 

@@ -5,7 +5,11 @@ ours; `hardware` may import `pushbot_base` only; `sim_backend` and `calibration`
 two (never `pushbot`, and not each other); `pushbot` composes them all. Every
 import counts, wherever it sits: at the top, inside a function (a lazy import), under
 `if TYPE_CHECKING:`, or as `importlib.import_module("...")` with a literal name. A real rig's code
-path does not load pybullet. See `docs/architecture.md`.
+path does not load pybullet. Inside `pushbot`, each subpackage (its `__init__` docstring) and each
+top-level module (its docstring) states what it may import, as `May import: a, b.` and
+optionally `May import lazily: c.` (only inside a function); the tests hold every import to
+it. No module imports itself through others (a cycle), lazily or not. See
+`docs/architecture.md`.
 """
 
 from __future__ import annotations
@@ -13,8 +17,11 @@ from __future__ import annotations
 import ast
 import json
 import os
+import re
 import subprocess
 import sys
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -105,6 +112,17 @@ def imports_in(
     return found
 
 
+def lazy_lines(source: str) -> set[int]:
+    """The lines of the imports in `source` that sit inside a function (run only when called)."""
+    lines: set[int] = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda):
+            for inner in ast.walk(node):
+                if isinstance(inner, ast.Import | ast.ImportFrom | ast.Call):
+                    lines.add(inner.lineno)
+    return lines
+
+
 def layer_files(layer: str) -> list[Path]:
     return sorted(p for p in (ROOT / layer).rglob("*.py") if "__pycache__" not in p.parts)
 
@@ -124,6 +142,218 @@ def violations() -> list[str]:
         f"{where}:{line}: {name} ({where.split('/')[0]} may not import {name.split('.')[0]})"
         for (where, line), name in sorted(found.items())
     ]
+
+
+# --- the rules inside `pushbot`, as each package states them -------------------------------
+
+_RULE = re.compile(r"^May import( lazily)?:\s*(.+?)\.(?:\s|$)", re.MULTILINE | re.DOTALL)
+_ENTRY = re.compile(r"[a-z_][a-z0-9_]*(\.[a-z_][a-z0-9_]*)*")
+
+
+@dataclass(frozen=True)
+class Rule:
+    """What the package or module `unit` may import besides itself: `allowed` anywhere, `lazily`
+    inside a function only (each entry stands for the module and everything under it)."""
+
+    unit: str
+    allowed: frozenset[str]
+    lazily: frozenset[str] = frozenset()
+
+
+def parse_rule(unit: str, doc: str) -> Rule:
+    """The rule stated in the docstring `doc` of `unit`; a missing rule or a malformed entry is
+    an error (a rule that cannot be read must not pass as one that allows nothing)."""
+    found: dict[bool, list[str]] = {False: [], True: []}
+    for match in _RULE.finditer(doc):
+        entries = [e.strip().strip("`") for e in match.group(2).split(",")]
+        bad = [e for e in entries if not _ENTRY.fullmatch(e)]
+        if bad:
+            raise ValueError(f"{unit}: unreadable entries in its rule: {bad}")
+        found[bool(match.group(1))].extend(entries)
+    if not found[False] and not found[True]:
+        raise ValueError(f"{unit}: its docstring states no 'May import: ...' rule")
+    return Rule(unit, frozenset(found[False]), frozenset(found[True]))
+
+
+def _covered(name: str, entries: Iterable[str]) -> bool:
+    """`name` is an entry, lies under one, or is a package on the way to one."""
+    return any(
+        name == e or name.startswith(e + ".") or e.startswith(name + ".") for e in entries
+    )
+
+
+def breaks(rule: Rule, name: str, lazy: bool) -> bool:
+    """Whether importing `name` (inside a function if `lazy`) breaks `rule`; only our packages
+    are ruled."""
+    if name.split(".")[0] not in LAYERS or _covered(name, [rule.unit]):
+        return False
+    return not (_covered(name, rule.allowed) or (lazy and _covered(name, rule.lazily)))
+
+
+def rule_violations(rule: Rule, imports: Iterable[tuple[str, int, str, bool]]) -> list[str]:
+    """`file:line: name (...)` for each import statement in `imports` (where, line, name, lazy)
+    that breaks `rule`, one entry per statement (its module, not each imported name)."""
+    found: dict[tuple[str, int], str] = {}
+    for where, line, name, lazy in imports:
+        if breaks(rule, name, lazy):
+            if (where, line) not in found or len(name) < len(found[(where, line)]):
+                found[(where, line)] = name
+    return [
+        f"{where}:{line}: {name} ({rule.unit}'s docstring does not allow it)"
+        for (where, line), name in sorted(found.items())
+    ]
+
+
+def pushbot_units() -> dict[str, tuple[Path, list[Path]]]:
+    """Each subpackage and top-level module of `pushbot`: the file that states its rule and the
+    files the rule holds for."""
+    units: dict[str, tuple[Path, list[Path]]] = {}
+    for path in sorted((ROOT / "pushbot").iterdir()):
+        if path.is_dir() and (path / "__init__.py").exists():
+            files = sorted(p for p in path.rglob("*.py") if "__pycache__" not in p.parts)
+            units[f"pushbot.{path.name}"] = (path / "__init__.py", files)
+        elif path.suffix == ".py" and path.name != "__init__.py":
+            units[f"pushbot.{path.stem}"] = (path, [path])
+    return units
+
+
+def known_modules() -> set[str]:
+    """Every module and package of ours, by dotted name."""
+    return {_module_name(p) for layer in LAYERS for p in layer_files(layer)}
+
+
+def pushbot_rule_violations() -> list[str]:
+    known = known_modules()
+    bad: list[str] = []
+    for unit, (stated_in, files) in pushbot_units().items():
+        doc = ast.get_docstring(ast.parse(stated_in.read_text(encoding="utf-8"))) or ""
+        try:
+            rule = parse_rule(unit, doc)
+        except ValueError as err:
+            bad.append(f"{stated_in.relative_to(ROOT)}:1: {err}")
+            continue
+        unknown = sorted(e for e in rule.allowed | rule.lazily if e not in known)
+        if unknown:
+            bad.append(f"{stated_in.relative_to(ROOT)}:1: {unit}'s rule names no module of ours: "
+                       f"{', '.join(unknown)}")  # fmt: skip
+        imports = []
+        for path in files:
+            lazy = lazy_lines(path.read_text(encoding="utf-8"))
+            where = str(path.relative_to(ROOT))
+            imports.extend((where, line, name, line in lazy) for line, name in imports_of(path))
+        bad.extend(rule_violations(rule, imports))
+    return bad
+
+
+def test_every_pushbot_package_keeps_its_stated_rule() -> None:
+    bad = pushbot_rule_violations()
+    assert not bad, "imports against the rules the pushbot packages state:\n" + "\n".join(bad)
+
+
+def test_the_rule_checker_finds_what_breaks_a_rule() -> None:
+    doc = (
+        "A package.\n\nMay import: hardware, `pushbot.model`,\nsim_backend.planar.\n"
+        "May import lazily: sim_backend.\n"
+    )
+    rule = parse_rule("pushbot.probe", doc)
+    assert rule == Rule("pushbot.probe", frozenset({"hardware", "pushbot.model",
+                                                    "sim_backend.planar"}),
+                        frozenset({"sim_backend"}))  # fmt: skip
+    source = (
+        "import numpy\n"
+        "from hardware.errors import InvalidInputError\n"
+        "from pushbot.model import affordance\n"
+        "from pushbot.planning.trial import Trial\n"
+        "from . import helper\n"
+        "from sim_backend import planar\n"
+        "from sim_backend import physics\n"
+        "def f():\n"
+        "    from sim_backend.physics import PushWorld\n"
+        "    from calibration import perception\n"
+    )
+    lazy = lazy_lines(source)
+    imports = [("probe.py", line, name, line in lazy)
+               for line, name in imports_in(source, "pushbot.probe.mod", is_package=False)]
+    assert rule_violations(rule, imports) == [
+        "probe.py:4: pushbot.planning.trial (pushbot.probe's docstring does not allow it)",
+        "probe.py:7: sim_backend.physics (pushbot.probe's docstring does not allow it)",
+        "probe.py:10: calibration (pushbot.probe's docstring does not allow it)",
+    ]
+    with pytest.raises(ValueError, match="states no"):
+        parse_rule("pushbot.probe", "May import hardware and calibration.")
+    with pytest.raises(ValueError, match="unreadable"):
+        parse_rule("pushbot.probe", "May import: hardware and calibration.")
+
+
+# --- no import cycles ----------------------------------------------------------------------
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Each module of ours -> the modules of ours it imports (lazy imports included): an
+    imported name counts as the longest module of ours it starts with."""
+    modules = {_module_name(p): p for layer in LAYERS for p in layer_files(layer)}
+    graph: dict[str, set[str]] = {name: set() for name in modules}
+    for name, path in modules.items():
+        for _, imported in imports_of(path):
+            parts = imported.split(".")
+            while parts and ".".join(parts) not in modules:
+                parts.pop()
+            if parts and ".".join(parts) != name:
+                graph[name].add(".".join(parts))
+    return graph
+
+
+def cycles(graph: Mapping[str, Iterable[str]]) -> list[list[str]]:
+    """The groups of modules that import each other, through others or not (the strongly
+    connected components of more than one module, Tarjan's algorithm), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for after in graph.get(node, ()):
+            if after not in index:
+                visit(after)
+                low[node] = min(low[node], low[after])
+            elif after in on_stack:
+                low[node] = min(low[node], index[after])
+        if low[node] == index[node]:
+            group = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                group.append(member)
+                if member == node:
+                    break
+            if len(group) > 1:
+                found.append(sorted(group))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return sorted(found)
+
+
+def test_no_module_imports_itself_through_others() -> None:
+    found = cycles(import_graph())
+    assert not found, "modules that import each other (lazy imports count):\n" + "\n".join(
+        " <-> ".join(group) for group in found
+    )
+
+
+def test_the_cycle_finder_finds_cycles() -> None:
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a", "d"}, "d": set(), "e": {"e2"}, "e2": {"e"}}
+    assert cycles(graph) == [["a", "b", "c"], ["e", "e2"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+    # a lazy import counts: a function body's import is an edge of the real graph
+    source = "def f():\n    from pushbot.model import predictors\n"
+    names = {name for _, name in imports_in(source, "pushbot.model.affordance", False)}
+    assert "pushbot.model.predictors" in names
 
 
 def test_every_layer_has_sources() -> None:

@@ -1,3 +1,9 @@
 """Speed benchmarks behind `pushbot bench`: the simulator, the affordance map, a planning
-decision, perception. May import every other `pushbot` package but `ui` and `cli`.
+decision, perception.
+
+The rule (checked by `tests/test_layers.py`): the library below it and `eval` (its frames), not
+`ui`, `demo` or `cli`.
+
+May import: pushbot_base, hardware, sim_backend, calibration, pushbot.errors, pushbot.rig,
+pushbot.model, pushbot.planning, pushbot.sessions, pushbot.eval.
 """

@@ -3,7 +3,9 @@ arguments, calls the library and prints. Every user mistake is one line on stder
 a device fault mid-session is exit code 3. Ctrl-C (130) and SIGTERM (143) stop a command the
 same way, through every `finally`.
 
-May import every `pushbot` package; nothing imports it.
+The rule (checked by `tests/test_layers.py`): anything; nothing imports it.
+
+May import: pushbot_base, hardware, sim_backend, calibration, pushbot.
 """
 
 from __future__ import annotations

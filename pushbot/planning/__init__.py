@@ -2,5 +2,9 @@
 (`planner`), the stepwise trial loop (`trial`), a rig as the trial's table (`rig_table`), and the
 evaluation's simulated table (`sim_table`, the only module here that imports pybullet).
 
-May import `hardware`, `calibration`, `sim_backend` and `pushbot.model`.
+The rule (checked by `tests/test_layers.py`): the model and the rig below it; `rig_table` and
+`trial` never load pybullet (a real rig runs through them).
+
+May import: pushbot_base, hardware, calibration, sim_backend, pushbot.errors, pushbot.model,
+pushbot.rig.
 """

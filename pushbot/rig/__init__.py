@@ -2,7 +2,11 @@
 layer (`build`), the hand-eye run with the arm (`handeye`), the device check (`check`) and one
 frame from files to masks (`perceive`).
 
-May import `hardware` and `calibration`; `sim_backend` only lazily, for a simulated rig.
+The rule (checked by `tests/test_layers.py`): `sim_backend` only inside a function, for a
+simulated rig.
+
+May import: pushbot_base, hardware, calibration, pushbot.errors.
+May import lazily: sim_backend.
 """
 
 #: The board the simulated rig renders (and `calibrate handeye`'s default).

@@ -1,6 +1,9 @@
 """Recorded sessions on a rig: the append-only session log, the prior-push and trial runners,
 their observers, the operator's controls (a worker thread, e-stop) and the rerun recording.
 
-May import `hardware`, `calibration`, `pushbot.model`, `pushbot.planning` and `pushbot.net`
-(never pybullet: a real rig runs through here); not `pushbot.ui` or `pushbot.cli`.
+The rule (checked by `tests/test_layers.py`): never pybullet (a real rig runs through here),
+of the simulator its errors only; not `pushbot.ui` or `pushbot.cli`.
+
+May import: pushbot_base, hardware, calibration, sim_backend.errors, pushbot.errors, pushbot.net,
+pushbot.rig, pushbot.model, pushbot.planning.
 """
