@@ -15,6 +15,7 @@ it. No module imports itself through others (a cycle), lazily or not. See
 from __future__ import annotations
 
 import ast
+import builtins
 import json
 import os
 import re
@@ -27,6 +28,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+ARCHITECTURE = ROOT / "docs" / "architecture.md"
 LAYERS = ("pushbot_base", "hardware", "sim_backend", "calibration", "pushbot")
 
 #: Layer -> the layers of ours it must never import.
@@ -444,3 +446,95 @@ def test_every_pushbot_package_has_an_init_with_a_docstring() -> None:
         if not doc or not doc.strip():
             problems.append(f"{where}:1: no module docstring")
     assert not problems, "\n".join(problems)
+
+
+# --- docs/architecture.md names every module and every error class ---------------------------
+
+
+def tree_entries(text: str) -> set[tuple[str, ...]]:
+    """The module files the tree of `text` (the code block under "## The tree") names, as
+    (package, ..., file name): a line `name/` at the left sets the layer, one indented by two a
+    subpackage of it, a file indented by two a module at the layer's top; deeper lines go on."""
+    block = text.split("## The tree", 1)[1].split("```", 2)[1]
+    named: set[tuple[str, ...]] = set()
+    context: list[str] = []
+    for line in block.splitlines():
+        stripped = line.lstrip(" ")
+        indent, first = len(line) - len(stripped), (stripped.split() or [""])[0]
+        if indent == 0 and first.endswith("/"):
+            context = [first.rstrip("/")]
+        elif indent == 2 and context:
+            context = [context[0], first.rstrip("/")] if first.endswith("/") else context[:1]
+        if indent == 0 or not context:
+            continue
+        named.update((*context, name) for name in re.findall(r"[A-Za-z_][\w]*\.py\b", line))
+    return named
+
+
+def module_entries() -> set[tuple[str, ...]]:
+    """Every module file of ours but the packages' `__init__.py`, as `tree_entries` names it."""
+    return {
+        p.relative_to(ROOT).parts
+        for layer in LAYERS
+        for p in layer_files(layer)
+        if p.name != "__init__.py"
+    }
+
+
+def exception_classes() -> dict[str, str]:
+    """Every Exception subclass defined in our code -> `file:line` (through its bases: builtin
+    exceptions and our own, by name)."""
+    classes: dict[str, tuple[list[str], str]] = {}
+    for layer in LAYERS:
+        for path in layer_files(layer):
+            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+                if isinstance(node, ast.ClassDef):
+                    bases = [b.attr if isinstance(b, ast.Attribute) else getattr(b, "id", "")
+                             for b in node.bases]  # fmt: skip
+                    classes[node.name] = (bases, f"{path.relative_to(ROOT)}:{node.lineno}")
+
+    def builtin_exception(name: str) -> bool:
+        value = getattr(builtins, name, None)
+        return isinstance(value, type) and issubclass(value, BaseException)
+
+    found: dict[str, str] = {}
+    grew = True
+    while grew:
+        grew = False
+        for name, (bases, where) in classes.items():
+            if name not in found and any(builtin_exception(b) or b in found for b in bases):
+                found[name] = where
+                grew = True
+    return found
+
+
+def test_architecture_names_every_module() -> None:
+    named = tree_entries(ARCHITECTURE.read_text(encoding="utf-8"))
+    missing = sorted("/".join(parts) for parts in module_entries() - named)
+    assert not missing, "modules docs/architecture.md's tree does not name:\n" + "\n".join(missing)
+    stale = sorted("/".join(parts) for parts in named - module_entries())
+    assert not stale, "docs/architecture.md's tree names modules that are gone:\n" + "\n".join(
+        stale
+    )
+
+
+def test_architecture_names_every_error_class() -> None:
+    text = ARCHITECTURE.read_text(encoding="utf-8")
+    errors = exception_classes()
+    assert {"PushbotError", "SessionFault", "SeveralObjectsError", "Terminated"} <= set(errors)
+    missing = sorted(f"{where}: {name}" for name, where in errors.items()
+                     if f"`{name}`" not in text)  # fmt: skip
+    assert not missing, "error classes docs/architecture.md does not name:\n" + "\n".join(missing)
+
+
+def test_the_tree_reader_places_files_in_their_package() -> None:
+    text = (
+        "## The tree\n\n```\nhardware/   the layer\n  errors.py types.py   the errors\n"
+        "pushbot/    the app\n  rig/        a rig\n    build.py   drivers (not config.py's)\n"
+        "               check.py on a continued line\n  demo.py     the demo\n```\n"
+        "Outside the block: stray.py\n"
+    )
+    assert tree_entries(text) == {
+        ("hardware", "errors.py"), ("hardware", "types.py"), ("pushbot", "rig", "build.py"),
+        ("pushbot", "rig", "config.py"), ("pushbot", "rig", "check.py"), ("pushbot", "demo.py"),
+    }  # fmt: skip
