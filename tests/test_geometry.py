@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon
 
 from hardware.errors import InvalidInputError
+from pushbot_base.topdown import pixel_to_world, world_to_pixel
 from sim_backend.errors import InvalidPolygonError
 from sim_backend.geometry import (
     convex_split,
@@ -19,14 +20,12 @@ from sim_backend.geometry import (
     perimeter_length,
     perimeter_point,
     perimeter_points,
-    pixel_to_world,
     polygon_area,
     polygon_centroid,
     principal_extents,
     rasterize_polygon,
     transform_points,
     validate_polygon,
-    world_to_pixel,
 )
 
 SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
