@@ -12,8 +12,8 @@ import torch
 
 from pushbot.cli import main
 from pushbot.model.checkpoint import load_checkpoint
+from pushbot.model.loader import load_predictor
 from pushbot.model.physics_features import cache_path, cached_tuples, physics_features
-from pushbot.model.predictors import load_predictor
 from pushbot.model.representation import RepresentationConfig
 from pushbot.model.training import TrainConfig, to_torch, train
 from pushbot.model.tuples import PRIORS, collate, read_shard, select_shards, shard_tuples
@@ -95,7 +95,7 @@ def test_hybrid_trains_from_an_anp_and_plans_through_the_predictor(
     from pushbot.bench.affordance import simulated_priors
 
     priors = simulated_priors("rect_10x8", 12, 0)
-    from hardware.topdown import METRES_PER_PIXEL
+    from pushbot_base.topdown import METRES_PER_PIXEL
 
     predictor.set_object(priors["mask"], METRES_PER_PIXEL, priors["starts"], priors["ends"],
                          priors["outcomes"])  # fmt: skip

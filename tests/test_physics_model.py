@@ -11,8 +11,9 @@ import torch
 
 from hardware.errors import InvalidInputError
 from pushbot.errors import CheckpointError
+from pushbot.model.loader import load_predictor
 from pushbot.model.physics import fit_mechanics, predict_mechanics
-from pushbot.model.predictors import PhysicsPredictor, load_predictor
+from pushbot.model.predictors import PhysicsPredictor
 from pushbot.model.registry import REFERENCES
 from pushbot.model.training import to_torch
 from pushbot.model.tuples import PRIORS, collate, read_shard, select_shards, shard_tuples
@@ -135,7 +136,7 @@ def test_priors_that_cannot_identify_the_object_are_refused_in_one_line(case, me
 
 def test_the_physics_predictor_answers_in_the_planners_frame():
     """Mask and priors as the planner gives them (mask centred on the frame's origin)."""
-    from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
+    from pushbot_base.topdown import MASK_SIZE, METRES_PER_PIXEL
 
     vertices = BOX + np.array([0.004, -0.002])  # the object a little off the mask's centre
     mask = rasterize_polygon(vertices, METRES_PER_PIXEL, MASK_SIZE)

@@ -119,8 +119,8 @@ def test_mask_contour_is_counter_clockwise_on_the_outline():
 
 
 def test_prior_pushes_near_the_workspace_edge_turn_inward():
-    from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
     from pushbot.planning.trial import View, plan_prior
+    from pushbot_base.topdown import MASK_SIZE, METRES_PER_PIXEL
 
     centre = (0.50, 0.0)  # the object 5 cm from the box's +x edge (x up to 0.55)
     vertices = get_shape("rect_10x8").vertices + centre
@@ -242,7 +242,7 @@ def test_a_trial_through_the_rigs_hardware_interfaces(predictor):
 def test_a_trial_with_the_physics_model_reaches_its_target_and_knows_the_pressure_centre():
     """The identified pressure centre, shown where it is on the object now, lies near the true
     centre of mass (table frame), with μ_c and c and their stds."""
-    from pushbot.model.predictors import load_predictor
+    from pushbot.model.loader import load_predictor
     from pushbot.planning.trial import Trial
 
     shape = get_shape("l_shape_18x8")
@@ -268,7 +268,7 @@ def test_the_plan_leaves_out_pushes_the_table_says_are_blocked():
     """A table that knows of other objects (`blocked`) has the pushes that would hit them left
     out of the plan; with every push blocked the plan is refused."""
     from pushbot.errors import PathBlockedError
-    from pushbot.model.predictors import load_predictor
+    from pushbot.model.loader import load_predictor
     from pushbot.planning.trial import Trial
 
     shape = get_shape("rect_10x8")

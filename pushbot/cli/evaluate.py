@@ -7,7 +7,6 @@ import argparse
 from pathlib import Path
 
 from hardware.errors import InvalidInputError
-from hardware.files import strict_json
 from pushbot.cli.common import (
     Formatter,
     Subparsers,
@@ -17,6 +16,7 @@ from pushbot.cli.common import (
     write_json,
     write_report,
 )
+from pushbot_base.files import strict_json
 
 
 def register(groups: Subparsers) -> None:
@@ -220,7 +220,7 @@ def _planning(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         threshold_m=args.threshold,
     )
-    from pushbot.model.predictors import load_predictor
+    from pushbot.model.loader import load_predictor
 
     load_predictor(args.model, args.checkpoint)  # refuse a bad file or name before any trial
     report = evaluate_planning(protocol, workers=args.workers, progress=True)

@@ -19,10 +19,10 @@ from typing import Any
 import numpy as np
 
 from hardware.errors import InvalidInputError
-from hardware.files import atomic_write
-from hardware.progress import progress_bar
 from pushbot.model.catalogue import PLANNER_NAMES
 from pushbot.planning.planner import DEFAULT_CONFIG, PlannerConfig
+from pushbot_base.files import atomic_write
+from pushbot_base.progress import progress_bar
 from sim_backend.errors import SimulationError
 from sim_backend.properties import draw_configurations
 from sim_backend.shapes import Shape
@@ -52,7 +52,7 @@ _PREDICTOR: Any = None
 def _init_worker(model: str | None, checkpoint: Path | None) -> None:
     import torch
 
-    from pushbot.model.predictors import load_predictor
+    from pushbot.model.loader import load_predictor
 
     global _PREDICTOR
     torch.set_num_threads(1)

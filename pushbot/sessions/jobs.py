@@ -12,9 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from calibration.errors import ChoiceError
 from hardware.config import RigConfig
-from hardware.errors import ChoiceError
-from hardware.files import removed_if_new
 from pushbot.errors import ObjectUnfitError
 from pushbot.planning.rig_table import RigTable
 from pushbot.rig.build import build_rig, camera_mount, load_rig_config
@@ -29,6 +28,7 @@ from pushbot.sessions.runners import (
     prepare_session,
     trial_session,
 )
+from pushbot_base.files import removed_if_new
 
 
 def connected_table(config: RigConfig | Path) -> tuple[Any, RigTable]:
@@ -106,7 +106,7 @@ def trial_job(
     nominal_mount: bool = False,
 ) -> dict[str, Any]:
     """A recorded planning trial in `out` from the priors in `priors_dir`; its result."""
-    from pushbot.model.predictors import load_predictor
+    from pushbot.model.loader import load_predictor
     from pushbot.planning.planner import DEFAULT_CONFIG
 
     rig_config = load_rig_config(config)

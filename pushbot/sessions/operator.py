@@ -224,7 +224,8 @@ class Operator:
 
     def _predictor(self) -> Any:
         if self.model not in self._predictors:
-            from pushbot.model.predictors import PHYSICS, load_predictor
+            from pushbot.model.loader import load_predictor
+            from pushbot.model.predictors import PHYSICS
 
             self.say(f"loading model {self.model}")
             if self.model == PHYSICS:  # identified from the priors: no checkpoint
@@ -289,7 +290,7 @@ class Operator:
 
     def object_at(self, xy: np.ndarray) -> bool:
         """Whether table point `xy` is on (within 3 cm of) an object the latest look saw."""
-        from calibration.perception import PICK_TOLERANCE_M
+        from calibration.choice import PICK_TOLERANCE_M
 
         seen = self.table.candidates
         if seen is None:
