@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 import torch
 
-from hardware.topdown import MASK_SIZE, METRES_PER_PIXEL
 from pushbot.cli import main
 from pushbot.errors import CheckpointError
 from pushbot.model.affordance import AffordancePredictor, representative_actions
@@ -22,6 +21,7 @@ from pushbot.model.checkpoint import (
     read_payload,
     shipped_checkpoint,
 )
+from pushbot_base.topdown import MASK_SIZE, METRES_PER_PIXEL
 from sim_backend.geometry import rasterize_polygon
 
 ANP = shipped_checkpoint().with_name("anp.pt")
