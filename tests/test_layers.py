@@ -390,37 +390,57 @@ def test_the_scanner_sees_lazy_relative_and_dynamic_imports() -> None:
 _PROBE = r"""
 import importlib.abc, json, sys, traceback
 
-WATCH, ROOT = set(sys.argv[2].split(",")), sys.argv[3].rstrip("/") + "/"
-first = {}
+MODULES, WATCH, ROOT = sys.argv[1].split(","), set(sys.argv[2].split(",")), sys.argv[3]
+ROOT = ROOT.rstrip("/") + "/"
+first, importing = {}, [None]
 
 class Watch(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path=None, target=None):
-        if name in WATCH and name not in first:  # the chain of our files that led here
-            first[name] = [f"{f.filename[len(ROOT):]}:{f.lineno}"
-                           for f in traceback.extract_stack() if f.filename.startswith(ROOT)]
+        if name in WATCH and name not in first:  # the module imported, and the chain of our files
+            first[name] = [f"{importing[0]}:"] + [
+                f"{f.filename[len(ROOT):]}:{f.lineno}"
+                for f in traceback.extract_stack() if f.filename.startswith(ROOT)]
         return None
 
 sys.meta_path.insert(0, Watch())
-importlib.import_module(sys.argv[1])
+for module in MODULES:  # one process for all: the simulator loaded by any of them is found
+    importing[0] = module
+    importlib.import_module(module)
 print(json.dumps({name: first.get(name) for name in WATCH if name in sys.modules}))
 """
 
 
-@pytest.mark.parametrize("module", REAL_RIG_MODULES)
-def test_real_rig_path_does_not_load_the_simulator(module: str, tmp_path: Path) -> None:
+def test_real_rig_path_does_not_load_the_simulator(tmp_path: Path) -> None:
+    """Importing each of REAL_RIG_MODULES, one after another in one fresh interpreter, loads no
+    simulator module; a failure names the module that did and the chain of imports."""
     probe = tmp_path / "probe.py"
     probe.write_text(_PROBE)
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
     run = subprocess.run(
-        [sys.executable, str(probe), module, ",".join(SIMULATOR_MODULES), str(ROOT)],
+        [sys.executable, str(probe), ",".join(REAL_RIG_MODULES), ",".join(SIMULATOR_MODULES),
+         str(ROOT)],
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
-    assert run.returncode == 0, f"importing {module} failed:\n{run.stderr[-3000:]}"
+    assert run.returncode == 0, f"importing the rig's modules failed:\n{run.stderr[-3000:]}"
     loaded = json.loads(run.stdout.strip().splitlines()[-1])
-    assert not loaded, f"importing {module} loads the simulator; first import of each, via:\n" + (
+    assert not loaded, "the real rig's path loads the simulator; first import of each, via:\n" + (
         "\n".join(f"  {name}: " + " -> ".join(stack or ["?"]) for name, stack in loaded.items())
     )
+
+
+def test_the_probe_names_what_loads_the_simulator(tmp_path: Path) -> None:
+    """The probe itself: a module that imports pybullet is caught and named."""
+    probe, package = tmp_path / "probe.py", tmp_path / "leaky.py"
+    probe.write_text(_PROBE)
+    package.write_text("import json\nimport pybullet\n")
+    run = subprocess.run(
+        [sys.executable, str(probe), "json,leaky", "pybullet", str(tmp_path)],
+        cwd=tmp_path, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    loaded = json.loads(run.stdout.strip().splitlines()[-1])
+    chain = loaded["pybullet"]
+    assert list(loaded) == ["pybullet"] and chain[0] == "leaky:" and "leaky.py:2" in chain
 
 
 def test_pushbot_top_level_is_small() -> None:
