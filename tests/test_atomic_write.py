@@ -206,6 +206,7 @@ def test_a_long_file_name_that_an_ordinary_write_accepts(tmp_path):
 # -- the writers that use it -----------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_generated_shards_and_manifest_are_0644_under_umask_022(tmp_path):
     from sim_backend.shapes import get_shape
     from sim_backend.simpush import GenerationPlan, generate

@@ -113,6 +113,7 @@ def test_invalid_polygon_file_is_refused(tmp_path):
     assert r.returncode == 2 and "bowtie" in r.stderr and "intersect" in r.stderr
 
 
+@pytest.mark.slow
 def test_bench_sim_reports_consistent_figures():
     r = cli("bench", "sim", "--pushes", "4", "--json")
     assert r.returncode == 0, r.stderr

@@ -48,6 +48,7 @@ def test_the_same_seed_gives_the_same_report(tmp_path):
     assert a["planners"] == b["planners"]
 
 
+@pytest.mark.slow
 def test_update_priors_adds_the_updating_planner(tmp_path):
     out = tmp_path / "p.json"
     args = "evaluate planning --objects rect_18x5 --configs 1 --targets 1 --planners proposed"

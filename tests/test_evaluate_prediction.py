@@ -24,6 +24,7 @@ def test_trimmed_stats_use_the_5th_to_95th_percentile() -> None:
     assert stats["std"] == pytest.approx(((90**2 - 1) / 12) ** 0.5)  # 90 consecutive integers
 
 
+@pytest.mark.slow
 def test_report_has_table3_keys_for_every_model(
     tiny_dataset: Path, tiny_checkpoint: Path, tmp_path: Path, capsys
 ) -> None:
@@ -87,12 +88,14 @@ def test_unknown_reference_and_split_exit_2(tiny_dataset: Path, capsys) -> None:
     assert "unknown reference model 'oracle'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_bench_affordance_times_a_500_action_map(tiny_checkpoint: Path) -> None:
     result = run_bench(tiny_checkpoint, repeats=2)
     assert result["actions"] == 500 and result["priors"] == 12
     assert result["ms_per_map"] > 0 and result["ms_per_map_one_at_a_time"] > result["ms_per_map"]
 
 
+@pytest.mark.slow
 def test_bench_affordance_times_the_physics_fit_and_map() -> None:
     result = run_bench(model="physics", repeats=2)
     assert result["model"] == "physics" and result["checkpoint"] is None
@@ -111,6 +114,7 @@ def test_reports_name_the_shipped_checkpoint_inside_the_repository() -> None:
     assert not Path(committed["checkpoint"]).is_absolute()
 
 
+@pytest.mark.slow
 def test_polygon_file_shapes_count_as_test_shapes(tmp_path: Path) -> None:
     from sim_backend.shapes import load_polygon_file
     from sim_backend.simpush import GenerationPlan, generate

@@ -22,6 +22,7 @@ SIM = Path(__file__).resolve().parents[1] / "configs" / "sim.yaml"
 K = Intrinsics(640, 480, 615.0, 615.0, 319.5, 239.5)
 
 
+@pytest.mark.slow
 def test_simulated_eye_in_hand_recovers_the_true_mount(tmp_path, capsys):
     out = tmp_path / "handeye.yaml"
     assert main(["calibrate", "handeye", "--config", str(SIM), "--out", str(out), "--json"]) == 0

@@ -158,6 +158,7 @@ def test_json_reports_are_strict_even_when_every_trial_tipped(tmp_path):
         "x": None, "y": [1.5, None, {"z": None}], "n": 2, "t": [0.25, None]}  # fmt: skip
 
 
+@pytest.mark.slow
 def test_progress_bars_stay_off_a_log_file_and_tables_line_up(tmp_path):
     log = tmp_path / "log.txt"
     with log.open("w") as f:

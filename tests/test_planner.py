@@ -150,6 +150,7 @@ def predictor():
     return AffordancePredictor.from_checkpoint()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("kind", "update"), [("proposed", False), ("baseline", False),
                                               ("proposed", True)])  # fmt: skip
 def test_a_planning_trial_in_the_simulator_reaches_its_target(predictor, kind, update):
@@ -203,6 +204,7 @@ def test_an_object_that_tips_over_ends_the_trial(predictor):
     table.close()
 
 
+@pytest.mark.slow
 def test_the_oracle_plans_on_true_outcomes(predictor):
     shape = get_shape("rect_18x5")
     props = draw_configurations(shape.vertices, shape.name, 1)[0]
@@ -215,6 +217,7 @@ def test_the_oracle_plans_on_true_outcomes(predictor):
         run_trial(table, predictor, np.zeros(2), np.random.default_rng(0), "magic")
 
 
+@pytest.mark.slow
 def test_a_trial_through_the_rigs_hardware_interfaces(predictor):
     """Priors and pushes through the safety layer on the simulated arm, poses from the eye-in-hand
     camera and perception: the object really ends within 3 cm of its target."""

@@ -66,6 +66,7 @@ def test_a_push_into_another_object_is_refused_before_it_moves(rig):
     assert table.blocked(starts, ends).tolist() == [True, False, False]
 
 
+@pytest.mark.slow
 def test_collect_priors_refuses_two_objects_in_one_line_and_pushes_the_picked_one(
     tmp_path, capsys
 ):

@@ -84,6 +84,7 @@ def test_a_5_mm_object_is_refused_before_any_push(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_12_cm_object_is_pushed_below_half_its_height_and_the_tool_clears_it(tmp_path):
     """Every simulation step of a push is watched: the tip never dips below the push height,
     and wherever it is below the approach height the tool above it (tip_length higher) clears
@@ -141,6 +142,7 @@ def test_a_real_camera_without_hand_eye_is_refused_before_anything_connects(
     assert not out.exists() and fake.instances == []  # the arm was not even connected
 
 
+@pytest.mark.slow
 def test_nominal_mount_is_the_operators_choice_and_is_recorded(tmp_path, monkeypatch):
     """With --nominal-mount the session runs (here it finds no object in the fake camera's flat
     frames: a device-side fault, exit 3) and its file says the mount was a guess."""

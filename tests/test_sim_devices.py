@@ -244,6 +244,7 @@ def test_realtime_pacing_follows_the_wall_clock(scene):
     assert time.perf_counter() - start >= 0.2
 
 
+@pytest.mark.slow
 def test_the_simulated_arm_reaches_the_whole_shipped_workspace():
     from hardware.config import load_rig_config  # the sim types: registered by sim_backend.config
 

@@ -70,6 +70,7 @@ def test_shards_hold_algorithm_1(sample):
     assert mask.shape == (MASK_SIZE, MASK_SIZE) and 0.04 * 0.08 / 0.003**2 * 0.9 < mask.sum()
 
 
+@pytest.mark.slow
 def test_data_do_not_depend_on_workers(sample, tmp_path):
     out = tmp_path / "serial"
     generate(GenerationPlan(out, [get_shape(SHAPE)], configs=2, seed=3), workers=1, progress=False)
@@ -101,6 +102,7 @@ def test_rerun_adds_nothing_and_a_different_seed_is_refused(sample):
     assert r.returncode == 2 and "different seed" in r.stderr and len(r.stderr.splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_without_loss_or_duplicates(sample, tmp_path):
     out = tmp_path / "killed"
     args = [
@@ -153,6 +155,7 @@ def test_dataset_info_refuses_a_non_dataset(tmp_path):
     assert r.returncode == 2 and "not a pushbot dataset" in r.stderr
 
 
+@pytest.mark.slow
 def test_polygon_file_only_generates_that_object(tmp_path):
     poly = tmp_path / "wedge.yaml"
     poly.write_text("name: wedge\nvertices: [[-0.04, -0.03], [0.05, -0.03], [-0.04, 0.04]]\n")
@@ -172,6 +175,7 @@ def test_polygon_file_only_generates_that_object(tmp_path):
     assert [p.parent.name for p in out.glob("shards/*/*.parquet")] == ["wedge"]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(os.environ.get("PUSHBOT_SKIP_RAY") == "1", reason="ray disabled")
 def test_ray_backend_gives_the_same_shards(sample, tmp_path):
     pytest.importorskip("ray")

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from pushbot.cli import main
 from pushbot.eval.planning import _stats
 
 
+@pytest.mark.slow
 def test_evaluate_tipping_reports_both_settings(tmp_path, capsys):
     out = tmp_path / "tipping.json"
     assert main(["evaluate", "tipping", "--configs", "1", "--pushes", "1", "--json",

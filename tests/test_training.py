@@ -41,6 +41,7 @@ def test_train_writes_checkpoint_and_curves_and_resumes(tiny_dataset: Path, tmp_
     assert loaded.representation.crop_px == 32
 
 
+@pytest.mark.slow
 def test_resume_refuses_another_model(tiny_dataset: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "anp.pt"
     assert main(["train", "--data", str(tiny_dataset), "--out", str(out), *TRAIN]) == 0
@@ -106,6 +107,7 @@ def _train_command(data: Path, out: Path) -> list[str]:
             "32", "--device", "cpu", "--no-progress"]  # fmt: skip
 
 
+@pytest.mark.slow
 def test_two_ddp_processes_take_the_same_steps_as_one(tiny_dataset: Path, tmp_path: Path) -> None:
     """torchrun with 2 CPU ranks (gloo), 2 tuples each, equals one process with 4 per batch."""
     env = {**os.environ, "OMP_NUM_THREADS": "1"}

@@ -48,6 +48,7 @@ def test_perceive_writes_the_outline_in_the_object_frame(twin):
     assert np.logical_and(ours, seen).sum() / np.logical_or(ours, seen).sum() > 0.9
 
 
+@pytest.mark.slow
 def test_the_twin_simulates_and_generates_data(twin, tmp_path, capsys):
     shape = load_polygon_file(twin)
     assert shape.name == "mug" and shape.split == "user"
