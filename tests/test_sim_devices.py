@@ -222,9 +222,19 @@ def test_stop_halts_a_long_motion_at_once(scene):
         except BaseException as exc:  # noqa: BLE001 - handed to the test thread
             caught.append(exc)
 
+    # the motion under way is signalled from the stepping thread: a poll of the pose from this
+    # one waits on the scene's lock, which the stepping loop may hold for the whole motion
+    under_way, scene_step = threading.Event(), scene.step
+
+    def counted_step() -> None:
+        scene_step()
+        if arm.tool_pose().y >= 0.002:
+            under_way.set()
+
+    scene.step = counted_step
     worker = threading.Thread(target=run)
     worker.start()
-    wait_for(lambda: arm.tool_pose().y >= 0.002 or not worker.is_alive(), 60, "the motion")
+    wait_for(lambda: under_way.is_set() or not worker.is_alive(), 60, "the motion under way")
     assert worker.is_alive(), caught
     arm.stop()
     at_stop = arm.tool_pose().y
