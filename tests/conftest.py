@@ -57,3 +57,16 @@ def prior_session(_prior_session_once: Path, tmp_path: Path) -> Path:
     copy = tmp_path / "session"
     shutil.copytree(_prior_session_once, copy)
     return copy
+
+
+@pytest.fixture(scope="session")
+def browser():  # noqa: ANN201 - Playwright's Browser
+    """One headless Chromium for every browser test of the run (each opens its own tabs)."""
+    from playwright.sync_api import sync_playwright
+    from support import CHROMIUM, CHROMIUM_ARGS
+
+    assert Path(CHROMIUM).exists(), "Chromium is missing: scripts/test.sh installs it"
+    with sync_playwright() as p:
+        chromium = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        yield chromium
+        chromium.close()

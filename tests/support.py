@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import shutil
 import socket
 import stat
 import time
@@ -139,3 +140,21 @@ def cli(*args: str, cwd: Path | str | None = None) -> CliRun:
     finally:
         os.chdir(here)
     return CliRun(code, out.getvalue(), err.getvalue())
+
+
+#: Debian's Chromium (scripts/test.sh installs it), headless, as the browser tests drive it.
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run",
+                 "--disable-quic", "--disable-dev-shm-usage"]  # fmt: skip
+
+
+def open_page(browser, url: str):  # noqa: ANN001, ANN201 - Playwright's Browser and Page
+    """A new tab on `url`, once the operator panel has rendered (its e-stop visible)."""
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    # software rendering on 2 busy cores: a click or a second tab's first frame has taken
+    # over 30-60 s (Playwright's defaults) on a slow day
+    page.set_default_timeout(120000)
+    page.goto(url, wait_until="domcontentloaded")
+    page.get_by_role("button", name="EMERGENCY STOP").wait_for(state="visible", timeout=120000)
+    return page

@@ -8,8 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from support import free_port, wait_for
-from test_web_ui import browser, open_page  # noqa: F401  (browser: the shared fixture)
+from support import free_port, open_page, wait_for
 
 from pushbot.model.loader import load_predictor
 from pushbot.planning.sim_table import SimTable
@@ -207,7 +206,7 @@ def test_the_web_ui_shows_the_look_and_then_the_planned_push(served):
 
 
 @pytest.mark.slow
-def test_the_page_shows_the_camera_image_in_the_panel(served, browser, tmp_path):  # noqa: F811
+def test_the_page_shows_the_camera_image_in_the_panel(served, browser, tmp_path):
     look_and_plan(served)
     page = open_page(browser, operator_url("127.0.0.1", served["port"], TOKEN))
     page.get_by_text("mask outline (magenta)").wait_for(timeout=60000)

@@ -6,12 +6,11 @@ sees the same state."""
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
-from support import free_port, wait_for
+from support import free_port, open_page, wait_for
 
 from hardware.errors import EmergencyStopError
 from hardware.types import ToolPose
@@ -21,10 +20,6 @@ from pushbot.ui.app import WebUI
 from pushbot.ui.server import make_server, operator_url
 
 ROOT = Path(__file__).resolve().parents[1]
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic",
-        "--disable-dev-shm-usage"]  # fmt: skip
 TOKEN = "t0ken-for-tests"
 
 pytestmark = pytest.mark.slow
@@ -32,7 +27,6 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
-    assert Path(CHROMIUM).exists(), "Chromium is missing: scripts/test.sh installs it"
     rig = build_rig(ROOT / "configs" / "sim.yaml")
     rig.connect()
     port = free_port()
@@ -45,26 +39,6 @@ def served(tmp_path_factory):
     operator.close()
     server.stop()
     rig.disconnect()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        chromium = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
-        yield chromium
-        chromium.close()
-
-
-def open_page(browser, url: str):
-    page = browser.new_page(viewport={"width": 1400, "height": 900})
-    # software rendering on 2 busy cores: a click or a second tab's first frame has taken
-    # over 30-60 s (Playwright's defaults) on a slow day
-    page.set_default_timeout(120000)
-    page.goto(url, wait_until="domcontentloaded")
-    page.get_by_role("button", name="EMERGENCY STOP").wait_for(state="visible", timeout=120000)
-    return page
 
 
 def click(page, name: str) -> None:
