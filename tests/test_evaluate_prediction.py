@@ -88,20 +88,77 @@ def test_unknown_reference_and_split_exit_2(tiny_dataset: Path, capsys) -> None:
     assert "unknown reference model 'oracle'" in capsys.readouterr().err
 
 
-@pytest.mark.slow
-def test_bench_affordance_times_a_500_action_map(tiny_checkpoint: Path) -> None:
-    result = run_bench(tiny_checkpoint, repeats=2)
-    assert result["actions"] == 500 and result["priors"] == 12
-    assert result["ms_per_map"] > 0 and result["ms_per_map_one_at_a_time"] > result["ms_per_map"]
+class TimedPredictor:
+    """A real predictor whose every `predict` call is timed and kept (the bench's own clock)."""
+
+    def __init__(self, inner) -> None:  # noqa: ANN001 - any Predictor
+        self.inner, self.calls = inner, []
+
+    def __getattr__(self, name: str):  # noqa: ANN204
+        return getattr(self.inner, name)
+
+    def predict(self, starts: np.ndarray, ends: np.ndarray):  # noqa: ANN201
+        import time
+
+        t0 = time.perf_counter()
+        mean, std = self.inner.predict(starts, ends)
+        self.calls.append((len(starts), time.perf_counter() - t0, mean))
+        return mean, std
+
+
+def bench_with_timed_predictor(monkeypatch, **kwargs) -> tuple[dict, TimedPredictor]:  # noqa: ANN001
+    import pushbot.bench.affordance as bench
+
+    made: list[TimedPredictor] = []
+    real = bench.load_predictor
+    monkeypatch.setattr(bench, "load_predictor", lambda *a: made.append(TimedPredictor(real(*a)))
+                        or made[-1])  # fmt: skip
+    return run_bench(repeats=3, **kwargs), made[0]
+
+
+def assert_times_what_it_reports(result: dict, timed: TimedPredictor) -> None:
+    """The map is 500 actions in one call; its figure is the median of the timed calls; the
+    one-at-a-time figure is 500 calls of one that predict what the batch does."""
+    batched = [c for c in timed.calls if c[0] == 500]
+    single = [c for c in timed.calls if c[0] == 1]
+    assert result["actions"] == 500 and len(batched) == 3 + 3 and len(single) == 500
+    median_ms = 1000 * float(np.median([c[1] for c in batched[3:]]))  # the warm-ups left out
+    assert abs(result["ms_per_map"] - median_ms) <= 0.1 * median_ms + 1.0
+    assert result["ms_per_map_one_at_a_time"] >= 1000 * sum(c[1] for c in single) - 1.0
+    assert result["speedup_batched"] == pytest.approx(
+        result["ms_per_map_one_at_a_time"] / result["ms_per_map"], rel=0.02
+    )
+    assert result["meets_target"] == (result["ms_per_map"] <= result["target_ms"])
+    one_by_one = np.concatenate([c[2] for c in single])
+    assert np.allclose(one_by_one, batched[-1][2], atol=1e-5)  # batching changes no prediction
 
 
 @pytest.mark.slow
-def test_bench_affordance_times_the_physics_fit_and_map() -> None:
-    result = run_bench(model="physics", repeats=2)
+def test_bench_affordance_times_a_500_action_map(tiny_checkpoint: Path, monkeypatch) -> None:
+    result, timed = bench_with_timed_predictor(monkeypatch, checkpoint=tiny_checkpoint)
+    assert result["priors"] == 12 and result["model"] == "anp"
+    assert_times_what_it_reports(result, timed)
+
+
+@pytest.mark.slow
+def test_bench_affordance_times_the_physics_fit_and_map(monkeypatch) -> None:
+    from pushbot.bench.affordance import BENCH_SHAPE
+    from sim_backend.properties import draw_configurations
+    from sim_backend.shapes import get_shape
+
+    result, timed = bench_with_timed_predictor(monkeypatch, model="physics")
     assert result["model"] == "physics" and result["checkpoint"] is None
-    assert result["actions"] == 500 and result["ms_per_map"] > 0 and result["ms_set_object"] > 0
-    assert {"fit_target_ms", "fit_meets_target"} <= set(result)
-    assert result["identified"]["mu_contact"] > 0
+    assert_times_what_it_reports(result, timed)
+    assert result["fit_meets_target"] == (result["ms_set_object"] <= result["fit_target_ms"])
+    # what it identified from the 12 priors: the pressure centre nearer the true centre of mass
+    # than the shape's own centre is (the bench's object has its CoM 22 mm off it)
+    shape = get_shape(BENCH_SHAPE)
+    truth = draw_configurations(shape.vertices, shape.name, 0)[0]
+    com = np.array([truth.com_x, truth.com_y])
+    found = np.array(result["identified"]["pressure_centre_m"])
+    centre = np.asarray(shape.vertices).mean(axis=0)
+    assert np.linalg.norm(found - com) < 0.5 * np.linalg.norm(centre - com)
+    assert 0.2 < result["identified"]["mu_contact"] < 1.0
 
 
 def test_reports_name_the_shipped_checkpoint_inside_the_repository() -> None:
