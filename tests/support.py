@@ -39,10 +39,16 @@ def _bindable(port: int) -> bool:
 def free_port(span: int = 1) -> int:
     """A TCP port on 127.0.0.1 that nothing listens on, with the `span - 1` after it free too
     (rerun's web viewer takes the next one). Chosen below the kernel's ephemeral ports, from a
-    stretch of its own for each test process, and never handed out twice in one run: the kernel
+    stretch of its own for each xdist worker, and never handed out twice in one run: the kernel
     does not give these to anyone else between this choice and the server's bind (a port from
     `bind(0)` it may hand to the next socket as soon as it is released)."""
     low, high = _PORT_RANGE[0], min(_PORT_RANGE[1], _ephemeral_floor())
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")  # gw0, gw1, ...: a stretch each
+    if worker.startswith("gw"):
+        count = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+        width = (high - low) // max(count, 1)
+        low = low + int(worker[2:]) * width
+        high = low + width
     start = low + (os.getpid() * 97) % (high - low)
     for step in range(high - low):
         port = low + (start - low + step) % (high - low - span)
@@ -54,7 +60,7 @@ def free_port(span: int = 1) -> int:
 
 
 def examples(full: int) -> int:
-    """Hypothesis examples for a property test: `full` in CI (`CI` set, as `.ci/run` has it) or
+    """Hypothesis examples for a property test: `full` in CI (`CI` set, as `.ci/run` sets it) or
     with `PUSHBOT_FULL_EXAMPLES=1`; a tenth (at least 10) in the edit-test loop."""
     if os.environ.get("CI") or os.environ.get("PUSHBOT_FULL_EXAMPLES"):
         return full

@@ -88,7 +88,7 @@ def test_serve_prints_its_address_serves_the_page_and_stops_cleanly(tmp_path, st
         assert first.strip() == f"pushbot UI: {operator_url('127.0.0.1', port, token)}"
         ready = process.stdout.readline()  # printed once it waits for Ctrl-C
         assert ready.strip() == f"sessions and recording in {tmp_path / 'serve'} (Ctrl-C to stop)"
-        deadline = time.time() + 60
+        deadline, page = time.time() + 60, b""
         while time.time() < deadline:
             try:
                 page = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5).read()

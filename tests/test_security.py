@@ -354,9 +354,12 @@ def started(
 ) -> Iterator[subprocess.Popen]:
     """`pushbot ARGS` (or `argv`) as a user starts it, in its own process group, killed (all of
     it) after."""
+    home = cwd / "home"  # a user of its own: `review` turns rerun's analytics off for its user
+    home.mkdir(exist_ok=True)
+    env = {**environment(), "HOME": str(home), "XDG_CONFIG_HOME": str(home / ".config")}
     process = subprocess.Popen(
         argv or [sys.executable, "-m", "pushbot.cli", *args], stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True, cwd=cwd, env=environment(), start_new_session=True,
+        stderr=subprocess.STDOUT, text=True, cwd=cwd, env=env, start_new_session=True,
     )  # fmt: skip
     try:
         yield process

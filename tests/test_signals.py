@@ -15,6 +15,7 @@ import yaml
 from session_processes import Command, indices, mid_push, records
 
 from pushbot.cli import main
+from pushbot.sessions.recording import read_summary
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM = ROOT / "configs" / "sim.yaml"
@@ -37,7 +38,8 @@ def test_ctrl_c_or_kill_mid_push_exits_saying_resume_and_resuming_finishes(
     assert last == f"pushbot: {word}; re-run it with --resume to continue"
     # the arm was stopped and the recording closed on the way out: the log is whole
     assert indices(out, "prior", "done") == [0]
-    assert (out / "recording.rrd").stat().st_size > 0
+    rows = read_summary(out / "recording.rrd")  # closed whole: it reads back, push 0 in it
+    assert [(r["phase"], r["push"]) for r in rows] == [("prior", 0)]
 
     assert main([*args, "--resume"]) == 0  # what the line says
     done = [r for r in records(out) if r["kind"] == "prior" and r["status"] == "done"]

@@ -87,7 +87,8 @@ def test_ctrl_c_or_kill_during_a_trial_push_exits_saying_resume(
     # left as a kill leaves it (which --resume continues, above): push 1 open, nothing else
     assert indices(trial, "plan", "done") == [0] and indices(trial, "plan", "fault") == []
     assert not [r for r in records(trial) if r["kind"] == "result"]
-    assert (trial / "recording.rrd").stat().st_size > 0  # closed on the way out
+    rows = read_summary(trial / "recording.rrd")  # closed on the way out: it reads back whole
+    assert [r["phase"] for r in rows] == ["prior"] * PRIORS + ["plan"]
 
 
 def test_an_e_stop_during_a_trial_is_one_line_exit_3_and_resume_finishes(priors, tmp_path):

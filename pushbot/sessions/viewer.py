@@ -67,13 +67,16 @@ def analytics_off(rerun: list[str]) -> None:
     viewer starts, so that a lab machine sends nothing and its first run shows no notice. The
     setting is rerun's, per user account; `rerun analytics enable` turns it back on."""
     try:
-        subprocess.run(
+        done = subprocess.run(
             [*rerun, "analytics", "disable"],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             timeout=30, check=False,
         )  # fmt: skip
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise InvalidInputError(f"cannot run rerun to turn its analytics off: {exc}") from None
+    if done.returncode != 0:
+        print(f"warning: `rerun analytics disable` failed (exit {done.returncode}): rerun's "
+              "usage analytics may be on; run it yourself", file=sys.stderr)  # fmt: skip
 
 
 def open_viewer(
