@@ -34,7 +34,7 @@ import numpy as np
 from shapely.geometry import MultiPoint, Point, Polygon
 
 import sim_backend.physics as physics
-from pushbot.bench.sim import limit_surface_agreement, pushes_per_second
+from pushbot.bench.sim import limit_surface_agreement, pushes_per_second, yaw_spread
 from sim_backend.bullet import p
 from sim_backend.geometry import convex_split
 from sim_backend.physics import PushWorld
@@ -283,7 +283,12 @@ def fidelity(layout: Callable[[np.ndarray], np.ndarray]) -> dict:
     with use_layout(layout):
         res = limit_surface_agreement(settings_for(layout, BOX))
     centred = res["pushes"][0]
+    rect = get_shape("rect_10x8")
+    with use_layout(layout):
+        # pybullet's own anisotropy: the bench's two pushes placed at world yaws 0-90 deg
+        spread = yaw_spread(settings_for(layout, rect.vertices), rect, canonical=False)
     return {
+        "raw_yaw_spread": {k: float(v) for k, v in spread.items()},
         "centred_straight_sim": centred["sim"],
         "centred_straight_model": centred["model"],
         "centred_translation_error_mm": math.hypot(
@@ -449,6 +454,11 @@ def main(argv: list[str] | None = None) -> int:
                 " 6 bench pushes mean"
                 f" {f['mean_translation_error_mm']:.2f} mm {f['mean_rotation_error_deg']:.2f}°;"
                 f" ±20 mm mirror asymmetry {f['mirror_asymmetry_deg']:.2f}°"
+            )
+            y = f["raw_yaw_spread"]
+            print(
+                f"rect_10x8 raw world-yaw spread (pybullet, yaws 0-90°): {y['dx_mm']:.2f} mm,"
+                f" {y['dy_mm']:.2f} mm, {y['dtheta_deg']:.2f}°"
             )
         if "pushes_per_s" in entry:
             print(f"pushes/s (rect_10x8 + l_shape_12x9, this process): {entry['pushes_per_s']:.1f}")
