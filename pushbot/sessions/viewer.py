@@ -75,8 +75,9 @@ def analytics_off(rerun: list[str]) -> None:
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise InvalidInputError(f"cannot run rerun to turn its analytics off: {exc}") from None
     if done.returncode != 0:
-        print(f"warning: `rerun analytics disable` failed (exit {done.returncode}): rerun's "
-              "usage analytics may be on; run it yourself", file=sys.stderr)  # fmt: skip
+        print(f"warning: `rerun analytics disable` failed (exit {done.returncode}), so rerun's "
+              "usage analytics may still be on: run `rerun analytics disable` yourself",
+              file=sys.stderr)  # fmt: skip
 
 
 def open_viewer(
