@@ -27,11 +27,19 @@ from typing import Any
 
 import numpy as np
 
-from sim_backend import quasistatic
+from sim_backend import planar, quasistatic
 from sim_backend.bullet import p
 from sim_backend.physics import PushWorld, prism_inertia
-from sim_backend.planar import DATASET_SETTINGS, REFERENCE_SETTINGS, SimSettings, rotation
+from sim_backend.planar import SimSettings, rotation
 from sim_backend.properties import ObjectProperties
+
+# The investigation's base is the simulator as it was before dataset version 3 (equal-area
+# supports, the drawn inertia given to the solver); `v3` is today's DATASET_SETTINGS.
+DATASET_SETTINGS = planar.LEGACY_SETTINGS
+REFERENCE_SETTINGS = replace(
+    planar.REFERENCE_SETTINGS, support_layout="equal_area", support_sink=1.0e-4,
+    solver_inertia_ratio=None, corner_load=1.0,
+)  # fmt: skip
 
 BOX = np.array([[-0.05, -0.04], [0.05, -0.04], [0.05, 0.04], [-0.05, 0.04]])
 MU_S, MU_C, MASS, LENGTH = 0.5, 1.0, 0.2, 0.03
@@ -74,6 +82,7 @@ def _s(**kw: Any) -> SimSettings:
 
 VARIANTS: dict[str, Variant] = {
     "baseline": Variant(),
+    "v3": Variant(planar.DATASET_SETTINGS),
     "naive": Variant(REFERENCE_SETTINGS),
     "dt480": Variant(_s(time_step=1 / 480)),
     "dt960": Variant(_s(time_step=1 / 960)),

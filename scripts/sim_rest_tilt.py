@@ -3,8 +3,8 @@
 Issue 27, fault 2: the 9 support spheres sit at equal-area centres well inside the footprint,
 while the CoM is drawn anywhere in the footprint's convex hull, so some objects rest tilted on a
 tip stop. This script measures that and tries other support layouts without touching
-sim_backend: each layout replaces `sim_backend.physics.support_centres` for the run (and the
-settings' `support_points` with its count), so PushWorld builds its bodies with it.
+sim_backend: each layout replaces `sim_backend.physics.support_layout` for the run, so PushWorld
+builds its bodies with it, on LEGACY_SETTINGS (the simulator before dataset version 3).
 
 For each layout it reports, over the first N configurations of each shape, the tilt at rest
 (after the dataset's settle time and after a long settle), whether the CoM lies inside the
@@ -38,11 +38,13 @@ from pushbot.bench.sim import limit_surface_agreement, pushes_per_second, yaw_sp
 from sim_backend.bullet import p
 from sim_backend.geometry import convex_split
 from sim_backend.physics import PushWorld
-from sim_backend.planar import DATASET_SETTINGS, SimSettings
+from sim_backend.planar import LEGACY_SETTINGS, SimSettings
 from sim_backend.properties import draw_configurations
 from sim_backend.shapes import get_shape, select_shapes
+from sim_backend.supports import support_centres
 
-ORIGINAL_SUPPORTS = physics.support_centres
+ORIGINAL_SUPPORTS = support_centres
+ORIGINAL_LAYOUT = physics.support_layout
 #: Supports are inset this far from the footprint's edge (the sphere radius: under the footprint).
 INSET = 0.001
 
@@ -183,19 +185,19 @@ class use_layout:
         self.layout = layout
 
     def __enter__(self) -> None:
-        physics.support_centres = lambda vertices, count, samples=60: self.layout(vertices)
+        physics.support_layout = lambda vertices, layout="": self.layout(vertices)
 
     def __exit__(self, *exc: object) -> None:
-        physics.support_centres = ORIGINAL_SUPPORTS
+        physics.support_layout = ORIGINAL_LAYOUT
 
 
 #: The settings every world starts from (main() may change the support sink).
-BASE_SETTINGS: SimSettings = DATASET_SETTINGS
+BASE_SETTINGS: SimSettings = LEGACY_SETTINGS
 
 
 def settings_for(layout: Callable[[np.ndarray], np.ndarray], vertices: np.ndarray) -> SimSettings:
-    """The base settings with `support_points` set to the layout's count for `vertices`."""
-    return replace(BASE_SETTINGS, support_points=len(layout(vertices)))
+    """The base settings (the layout itself is patched in by `use_layout`)."""
+    return BASE_SETTINGS
 
 
 def floor_contacts(world: PushWorld, supports: np.ndarray) -> dict:
@@ -367,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--support-sink",
         type=float,
-        default=DATASET_SETTINGS.support_sink,
+        default=LEGACY_SETTINGS.support_sink,
         help="how far the supports sink under an equal share of the weight (m; dataset 1e-4)",
     )
     ap.add_argument("--no-fidelity", action="store_true", help="skip the box pushes")
@@ -376,7 +378,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, help="write every row and summary here")
     args = ap.parse_args(argv)
     global BASE_SETTINGS
-    BASE_SETTINGS = replace(DATASET_SETTINGS, support_sink=args.support_sink)
+    BASE_SETTINGS = replace(LEGACY_SETTINGS, support_sink=args.support_sink)
     names = [s.name for s in select_shapes(args.shapes)]
     layouts = [s.strip() for s in args.layouts.split(",") if s.strip()]
     unknown = [name for name in layouts if name not in LAYOUTS]

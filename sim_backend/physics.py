@@ -7,8 +7,9 @@ The measured pybullet traps (see the guide) and how this module meets each of th
 * a teleported pusher has no velocity in the solver (and even with its velocity set each step
   its contact slid where it should stick): the pusher is dragged by a fixed constraint;
 * a flat bottom makes 2-4 flickering floor contacts: the object stands on small support spheres
-  (equal-area centres of its footprint) on a compliant floor, so the pressure distribution is a
-  well-posed elastic one and does not depend on the world yaw;
+  (its hull's corners and equal-area centres, `sim_backend.supports`) on a stiff compliant
+  floor, so the pressure distribution is a well-posed elastic one and the object rests flat
+  wherever its CoM is drawn;
 * ``createCollisionShapeArray`` keeps 16 shapes: the convex pieces are the objects of one OBJ
   file, which pybullet loads as one compound of convex hulls, so any number of pieces fits;
 * OBJ files are cached by name: each piece gets a unique file name;
@@ -29,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from shapely.geometry import Point, Polygon
+from shapely.geometry import MultiPoint, Point, Polygon
 
 from sim_backend.bullet import p
 from sim_backend.errors import SimulationError
@@ -43,6 +44,7 @@ from sim_backend.planar import (
     wrap_angle,
 )
 from sim_backend.properties import ObjectProperties
+from sim_backend.supports import hull_corners, support_layout
 
 PUSHER_MASS = 1.0
 PUSHER_MAX_FORCE = 50.0
@@ -58,41 +60,6 @@ TILT_EVERY = 8
 OBJECT_RGBA = (0.85, 0.45, 0.2, 1.0)
 #: A further object's collision sides start this far above the pushed object's tip stops (m).
 SIDE_CLEARANCE = 0.001
-
-
-def support_centres(vertices: np.ndarray, count: int, samples: int = 60) -> np.ndarray:
-    """`count` points inside the polygon, each the centre of an equal share of its area.
-
-    Lloyd's k-means over a fine grid of interior points, initialised deterministically; a centre
-    that falls outside a concave polygon is moved to its cluster's nearest interior sample.
-    """
-    poly = Polygon(vertices)
-    xmin, ymin, xmax, ymax = poly.bounds
-    step = max(xmax - xmin, ymax - ymin) / samples
-    xs = np.arange(xmin + step / 2, xmax, step)
-    ys = np.arange(ymin + step / 2, ymax, step)
-    grid = np.array([(x, y) for y in ys for x in xs])
-    inside = np.array([poly.contains(Point(q)) for q in grid])
-    pts = grid[inside]
-    order = np.argsort(np.arctan2(pts[:, 1] - pts[:, 1].mean(), pts[:, 0] - pts[:, 0].mean()))
-    centres = pts[order[np.linspace(0, len(pts) - 1, count).astype(int)]].copy()
-    centres = 0.5 * centres + 0.5 * pts.mean(axis=0)
-    for _ in range(50):
-        labels = np.argmin(((pts[:, None, :] - centres[None]) ** 2).sum(-1), axis=1)
-        new = np.array(
-            [
-                pts[labels == k].mean(axis=0) if np.any(labels == k) else centres[k]
-                for k in range(count)
-            ]
-        )
-        if np.allclose(new, centres, atol=1e-7):
-            break
-        centres = new
-    for k in range(count):
-        if not poly.contains(Point(centres[k])):
-            members = pts[labels == k]
-            centres[k] = members[np.argmin(((members - centres[k]) ** 2).sum(-1))]
-    return centres
 
 
 def tip_stops(
@@ -144,13 +111,19 @@ class PushOutcome:
 
     def rotated(self, yaw: float) -> PushOutcome:
         """The same push with the whole world turned by `yaw` about the origin."""
+        return self.placed(np.array([0.0, 0.0, yaw]))
+
+    def placed(self, frame: np.ndarray) -> PushOutcome:
+        """The same push with the whole world moved by the planar pose `frame` (x, y, yaw): what
+        happened about the origin happens about (x, y), turned by yaw."""
+        yaw, shift = float(frame[2]), np.asarray(frame[:2], dtype=float)
         r = rotation(yaw)
 
         def pose(v: np.ndarray) -> np.ndarray:
-            return np.array([*(r @ v[:2]), wrap_angle(v[2] + yaw)])
+            return np.array([*(r @ v[:2] + shift), wrap_angle(v[2] + yaw)])
 
         def point(v: np.ndarray) -> np.ndarray:
-            return np.array([*(r @ v[:2]), *v[2:]])
+            return np.array([*(r @ v[:2] + shift), *v[2:]])
 
         return PushOutcome(
             pose_before=pose(self.pose_before),
@@ -230,6 +203,8 @@ class PushWorld:
         self.vertices: np.ndarray | None = None
         self.properties: ObjectProperties | None = None
         self._com_local = np.zeros(3)
+        #: The support spheres' (x, y) in the object frame (set by `load_object`).
+        self.supports: np.ndarray = np.zeros((0, 2))
 
     def _create_pusher(self) -> int:
         """A dynamic sphere; each push drags it along the push line with a fixed constraint."""
@@ -259,14 +234,25 @@ class PushWorld:
         s = self.settings
         if self.body is not None:
             p.removeBody(self.body, physicsClientId=self.client)
-        n_support = s.support_points
         com = np.array([props.com_x, props.com_y])
+        supports = support_layout(vertices, s.support_layout)
+        carried = MultiPoint([tuple(q) for q in supports]).convex_hull.buffer(1e-4)
+        if s.support_layout == "hull_corners" and not carried.contains(Point(*com)):
+            raise SimulationError(
+                f"the centre of mass ({com[0] * 1e3:.1f}, {com[1] * 1e3:.1f}) mm lies outside "
+                "the hull of the object's supports: it would not rest flat (keep it inside "
+                "the footprint's convex hull, a few mm from its rim)"
+            )
+        ratio = props.inertia_ratio if s.solver_inertia_ratio is None else s.solver_inertia_ratio
         self.body, self._com_local = self._create_prism(
-            vertices, props.mass, com, props.inertia_ratio, s.thickness, OBJECT_RGBA,
-            feet=self._tip_stop_span(), side_bottom=None,
+            vertices, props.mass, com, ratio, s.thickness, OBJECT_RGBA,
+            feet=self._tip_stop_span(), side_bottom=None, supports=supports,
         )  # fmt: skip
+        self.supports = supports
         # Soft floor contact: each support sinks `support_sink` under an equal share of the weight.
-        stiffness = props.mass * GRAVITY / (n_support * max(s.support_sink, 1e-9))
+        n_support = len(supports)
+        units = self._load_units(vertices, n_support)
+        stiffness = props.mass * GRAVITY / (units * max(s.support_sink, 1e-9))
         damping = 2.0 * math.sqrt(stiffness * props.mass / n_support)
         floor_dynamics: dict[str, float] = {"lateralFriction": props.surface_friction}
         if s.support_sink > 0:
@@ -299,9 +285,13 @@ class PushWorld:
         self._require_object()
         assert self.properties is not None
         s = self.settings
-        # each support sinks in proportion to the object's weight (the floor's stiffness is
-        # the pushed object's): place it there, at rest
-        sink = s.support_sink * mass / self.properties.mass
+        # each support sinks in proportion to its share of the weight (the floor's stiffness is
+        # set for the pushed object's): place it there, at rest
+        supports = support_layout(vertices, s.support_layout)
+        share = (mass / self._load_units(vertices, len(supports))) / (
+            self.properties.mass / self._load_units(self.vertices, len(self.supports))
+        )
+        sink = s.support_sink * share
         feet = self._tip_stop_span()
         bottom = None if feet is None else feet[1] + 2.0 * MESH_MARGIN + SIDE_CLEARANCE + sink
         top = 2.0 * s.support_radius - s.support_sink + height
@@ -313,8 +303,9 @@ class PushWorld:
         centroid = Polygon(vertices).centroid
         com = np.array([centroid.x, centroid.y])
         body, com_local = self._create_prism(
-            vertices, mass, com, 1.0, height, rgba, feet=None, side_bottom=bottom
-        )
+            vertices, mass, com, 1.0, height, rgba, feet=None, side_bottom=bottom,
+            supports=supports,
+        )  # fmt: skip
         other = OtherObject(self.client, body, com_local, np.asarray(vertices, dtype=float), sink)
         other.set_pose(np.zeros(3))
         return other
@@ -340,16 +331,16 @@ class PushWorld:
         rgba: tuple[float, ...],
         feet: tuple[float, float] | None,
         side_bottom: float | None,
+        supports: np.ndarray,
     ) -> tuple[int, np.ndarray]:
         """A dynamic body: the polygon extruded `thickness` on support spheres (the exact convex
         split, padded back by pybullet's margin), with tip-stop feet over the z range `feet`
         (None: none) and the collision sides starting at `side_bottom` (None: at the bottom;
-        the visual shape is always the whole extrusion). Returns the body and its centre of
-        mass in the object frame."""
+        the visual shape is always the whole extrusion), standing on spheres at `supports`.
+        Returns the body and its centre of mass in the object frame."""
         s = self.settings
         pieces = convex_split(vertices)
-        n_support = s.support_points
-        supports = support_centres(vertices, n_support)
+        n_support = len(supports)
         lift = 2.0 * s.support_radius - s.support_sink
         # Every convex piece is one object of a single OBJ file, which pybullet loads as one
         # compound of convex hulls: no limit on the pieces (a shape array keeps only 16 shapes).
@@ -365,7 +356,8 @@ class PushWorld:
         radii = [0.0] + [s.support_radius] * n_support
         files = [str(collision_path)] + [""] * n_support
         positions = [[0.0, 0.0, 0.0]] + [
-            [float(q[0]), float(q[1]), s.support_radius] for q in supports
+            [float(q[0]), float(q[1]), s.support_radius + raise_]
+            for q, raise_ in zip(supports, self._raises(vertices, len(supports)), strict=True)
         ]
         shape = p.createCollisionShapeArray(
             shapeTypes=types,
@@ -408,6 +400,23 @@ class PushWorld:
             physicsClientId=self.client,
         )
         return body, com_local
+
+    def _corners(self, vertices: np.ndarray) -> int:
+        """How many of the supports (the first ones) stand at the hull's corners."""
+        if self.settings.support_layout != "hull_corners":
+            return 0
+        return len(hull_corners(vertices))
+
+    def _load_units(self, vertices: np.ndarray, count: int) -> float:
+        """The supports' shares of the weight at rest, in interior supports' shares."""
+        return count - (1.0 - self.settings.corner_load) * self._corners(vertices)
+
+    def _raises(self, vertices: np.ndarray, count: int) -> list[float]:
+        """How far above the others each support stands: the corners by (1 - corner_load) of
+        the sink, so that they carry `corner_load` of an interior support's share at rest."""
+        corner = (1.0 - self.settings.corner_load) * self.settings.support_sink
+        n = self._corners(vertices)
+        return [corner if k < n else 0.0 for k in range(count)]
 
     def set_pose(self, pose: np.ndarray) -> None:
         """Place the object frame at world (x, y, θ), at rest, resting on the floor."""
@@ -536,6 +545,22 @@ class PushWorld:
         self.set_pose(np.zeros(3))
         self.settle()
         return self.push(contact, inward_normal, angle, length).rotated(yaw)
+
+    def push_where_it_lies(
+        self, contact: np.ndarray, inward_normal: np.ndarray, angle: float, length: float
+    ) -> PushOutcome:
+        """Push the object from where it lies as the dataset pushes it: from rest at the world
+        origin and yaw 0, the outcome moved back to its pose. The outcome then depends on the
+        object-frame push alone, never on the world pose or on earlier pushes (pybullet's floor
+        friction has a 90° period in the world yaw: docs/simulator.md); the object ends at its
+        pose moved by the outcome, at rest.
+        """
+        pose0 = self.pose()
+        out = self.push_from_rest(0.0, contact, inward_normal, angle, length)
+        placed = out.placed(pose0)
+        self.set_pose(placed.pose_after)
+        self.settle()
+        return placed
 
     def _park_pusher(self) -> None:
         self._place_pusher(self._park)

@@ -6,7 +6,9 @@ import hashlib
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from shapely.geometry import Point, Polygon
+from shapely.geometry import Point
+
+from sim_backend.supports import com_region
 
 SURFACE_FRICTIONS: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
 CONTACT_FRICTIONS: tuple[float, ...] = (0.5, 1.0)
@@ -44,10 +46,10 @@ def shape_seed(seed: int, shape_name: str) -> int:
 
 
 def sample_coms(vertices: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
-    """`count` points drawn uniformly inside the polygon's convex hull (the paper's CoM rule)."""
-    hull = Polygon(vertices).convex_hull
-    # Stay 3 mm inside the hull so the CoM never sits on the rim.
-    region = hull.buffer(-0.003) if hull.buffer(-0.003).area > 0 else hull
+    """`count` points drawn uniformly inside the polygon's convex hull (the paper's CoM rule),
+    3 mm in from its rim and 2 mm inside the hull of the object's supports, so that it rests
+    flat on them (`sim_backend.supports.com_region`; since dataset version 3)."""
+    region = com_region(vertices)
     xmin, ymin, xmax, ymax = region.bounds
     coms: list[tuple[float, float]] = []
     while len(coms) < count:

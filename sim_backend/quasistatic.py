@@ -150,6 +150,59 @@ def limit_surface_uniform(
     return limit_surface_points(pts, np.full(len(pts), 1.0 / len(pts)), mu_surface, mass, g, centre)
 
 
+def elastic_pressure(
+    vertices: ArrayLike2, com: ArrayLike2, grid: int = 80
+) -> tuple[np.ndarray, np.ndarray]:
+    """Grid points of the footprint and their share of the weight for a rigid flat object on an
+    elastic (Winkler) table with its centre of mass at ``com``: the pressure is linear in
+    position where the bottom touches, zero where it lifts (a tensionless foundation), and its
+    centre is the CoM. Uniform when the CoM is the centroid. Returns (points (M, 2), weights).
+
+    The plane 1 + b·(p - com) is found by Newton's method on the convex function
+    Σ max(0, 1 + b·d)² / 2, whose gradient is the weight's moment about the CoM.
+    """
+    pts = grid_points(vertices, grid)
+    d = pts - np.asarray(com, dtype=float)
+    b = np.zeros(2)
+    for _ in range(100):
+        w = np.maximum(0.0, 1.0 + d @ b)
+        gradient = w @ d
+        if np.linalg.norm(gradient) <= 1e-12 * len(d) * np.abs(d).max():
+            break
+        active = w > 0
+        hessian = d[active].T @ d[active]
+        step = np.linalg.solve(hessian + 1e-18 * np.eye(2), gradient)
+        # backtracking on the convex objective
+        value = 0.5 * np.sum(w**2)
+        t = 1.0
+        while t > 1e-6:
+            trial = np.maximum(0.0, 1.0 + d @ (b - t * step))
+            if 0.5 * np.sum(trial**2) <= value - 0.25 * t * gradient @ step:
+                break
+            t *= 0.5
+        b = b - t * step
+    else:
+        raise InvalidInputError(f"no resting pressure found for a CoM at {tuple(com)}")
+    w = np.maximum(0.0, 1.0 + d @ b)
+    if w.sum() <= 0 or np.linalg.norm((w / w.sum()) @ d) > 1e-4:
+        raise InvalidInputError(f"the CoM {tuple(com)} lies outside the footprint's hull")
+    return pts, w / w.sum()
+
+
+def limit_surface_elastic(
+    vertices: ArrayLike2,
+    mu_surface: float,
+    mass: float,
+    com: ArrayLike2,
+    g: float = 9.81,
+    grid: int = 80,
+) -> tuple[float, float]:
+    """(f_max [N], m_max [N·m]) about the CoM for the elastic table's pressure
+    (`elastic_pressure`): the reference for an object whose CoM is off its centroid."""
+    pts, w = elastic_pressure(vertices, com, grid)
+    return limit_surface_points(pts, w, mu_surface, mass, g, com)
+
+
 def contact_motion(
     r: ArrayLike2,
     inward_normal: ArrayLike2,

@@ -17,7 +17,17 @@ from sim_backend.planar import TIPPED_RAD
 
 FORMAT = "pushbot-simpush"
 #: 2: pushes on the tip stops (no push tips) and each push's largest tilt recorded.
-FORMAT_VERSION = 2
+#: 3: the simulator of issue 27 (what `VERSION_CHANGES` says).
+FORMAT_VERSION = 3
+#: What each format version changed, written into the manifest.
+VERSION_CHANGES = {
+    2: "tip stops, so that no push tips the object; max_tilt recorded per push",
+    3: "supports at the footprint's hull corners (at 0.3 of an interior one's load) plus 9 "
+    "equal-area centres on a stiffer floor (sink 3 um), so every CoM rests flat on them; the "
+    "CoM drawn 2 mm inside the supports' hull too; the solver's yaw-inertia ratio held at 1 "
+    "(the drawn ratio is recorded and has no effect on any outcome; quasi-static pushing does "
+    "not depend on it)",
+}
 
 
 def shard_relpath(shape_name: str, config_index: int) -> str:

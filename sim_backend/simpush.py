@@ -41,6 +41,7 @@ from sim_backend.shapes import Shape
 from sim_backend.shards import (
     FORMAT,
     FORMAT_VERSION,
+    VERSION_CHANGES,
     pack_mask,
     read_manifest,
     shard_relpath,
@@ -219,6 +220,7 @@ class GenerationPlan:
         return {
             "format": FORMAT,
             "version": FORMAT_VERSION,
+            "changes": VERSION_CHANGES[FORMAT_VERSION],
             "seed": self.seed,
             "settings": asdict(self.settings),
             "mask": {"size": MASK_SIZE, "metres_per_pixel": METRES_PER_PIXEL},
@@ -230,7 +232,13 @@ class GenerationPlan:
 
 def _check_compatible(plan: GenerationPlan, manifest: dict[str, Any]) -> None:
     header = plan.header()
-    for key in ("format", "version", "seed", "settings", "mask"):
+    if manifest.get("version") != header["version"]:
+        raise DatasetError(
+            f"{plan.out}: a dataset of version {manifest.get('version')}, and this pushbot "
+            f"writes version {header['version']} ({header['changes']}): old versions are read, "
+            "not extended; use another --out"
+        )
+    for key in ("format", "seed", "settings", "mask"):
         if manifest.get(key) != header[key]:
             raise DatasetError(
                 f"{plan.out}: existing dataset has a different {key} "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -132,13 +133,23 @@ def test_offset_com_changes_the_rotation(world):
     assert math.degrees(offset[2]) > 3.0 > abs(math.degrees(centred[2]))
 
 
-def test_inertia_is_set_as_asked(world):
+def test_the_solver_gets_a_uniform_plates_inertia_whatever_ratio_is_drawn(world):
+    """Issue 27: the drawn ratio is a recorded property; the solver pushes a uniform plate."""
     world.load_object(BOX, props(inertia_ratio=4.0))
     info = p.getDynamicsInfo(world.body, -1, physicsClientId=world.client)
     expected = prism_inertia(BOX, 0.2, world.settings.thickness, np.zeros(2))
-    assert info[2][2] == pytest.approx(4.0 * expected[2], rel=1e-6)
+    assert info[2][2] == pytest.approx(expected[2], rel=1e-6)
     assert info[2][0] == pytest.approx(expected[0], rel=1e-6)
     assert info[0] == pytest.approx(0.2)
+
+
+def test_inertia_is_set_as_asked_when_the_solver_is_given_the_drawn_ratio():
+    settings = dataclasses.replace(REFERENCE_SETTINGS, solver_inertia_ratio=None)
+    with PushWorld(settings) as world:
+        world.load_object(BOX, props(inertia_ratio=4.0))
+        info = p.getDynamicsInfo(world.body, -1, physicsClientId=world.client)
+    expected = prism_inertia(BOX, 0.2, settings.thickness, np.zeros(2))
+    assert info[2][2] == pytest.approx(4.0 * expected[2], rel=1e-6)
 
 
 @pytest.mark.parametrize("name", ["u_shape_12x10", "star5_12"])

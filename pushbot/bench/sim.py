@@ -12,7 +12,12 @@ import numpy as np
 from sim_backend import quasistatic
 from sim_backend.geometry import perimeter_length, perimeter_point
 from sim_backend.physics import PushWorld
-from sim_backend.planar import DATASET_SETTINGS, REFERENCE_SETTINGS, SimSettings
+from sim_backend.planar import (
+    DATASET_SETTINGS,
+    LEGACY_SETTINGS,
+    REFERENCE_SETTINGS,
+    SimSettings,
+)
 from sim_backend.properties import ObjectProperties
 from sim_backend.shapes import Shape, get_shape
 
@@ -150,7 +155,45 @@ def limit_surface_agreement(settings: SimSettings) -> dict[str, Any]:
 BENCH_SHAPES = ("rect_10x8", "l_shape_12x9", "star5_12", "ellipse_16x9")
 
 
-def run_bench(pushes: int = 20, shape_names: tuple[str, ...] = BENCH_SHAPES) -> dict[str, Any]:
+#: The shapes whose every distinct-CoM configuration is settled by default (`--rest all`: 69).
+REST_SHAPES = ("rect_10x8", "triangle_right_14x8", "l_shape_12x9", "crescent_10x6",
+               "ellipse_20x12", "star5_12")  # fmt: skip
+#: Planning objects whose first configuration the hidden-state check pushes.
+HIDDEN_STATE_SHAPES = ("rect_10x8", "triangle_right_14x8", "l_shape_12x9")
+
+
+def fidelity(rest_shapes: list[Shape], legacy: bool = True) -> dict[str, Any]:
+    """Issue 27's figures against independent references, today's settings and (`legacy`) the
+    settings before dataset version 3, side by side: the quasi-static outcome at every inertia
+    ratio with the CoM off-centre, the tilt at rest, no hidden state."""
+    from pushbot.bench import sim_reference as ref
+
+    out: dict[str, Any] = {
+        "quasistatic": ref.reference_agreement(DATASET_SETTINGS),
+        "rest": ref.rest_tilts(rest_shapes, DATASET_SETTINGS),
+        "rest_shapes": [shape.name for shape in rest_shapes],
+        "hidden_state": {
+            name: ref.hidden_state(get_shape(name), ref.distinct_com_configs(get_shape(name))[0])
+            for name in HIDDEN_STATE_SHAPES
+        },
+    }
+    for key in ("rest",):
+        out[key].pop("rows")
+    if legacy:
+        out["legacy"] = {
+            "quasistatic": ref.reference_agreement(LEGACY_SETTINGS),
+            "rest": ref.rest_tilts(rest_shapes, LEGACY_SETTINGS),
+        }
+        out["legacy"]["rest"].pop("rows")
+    return out
+
+
+def run_bench(
+    pushes: int = 20,
+    shape_names: tuple[str, ...] = BENCH_SHAPES,
+    rest_shapes: tuple[str, ...] = REST_SHAPES,
+    legacy: bool = True,
+) -> dict[str, Any]:
     """Every figure of `pushbot bench sim` (`pushes` per shape)."""
     shapes = [get_shape(name) for name in shape_names]
     rate, fast = pushes_per_second(DATASET_SETTINGS, shapes, pushes)
@@ -180,12 +223,16 @@ def run_bench(pushes: int = 20, shape_names: tuple[str, ...] = BENCH_SHAPES) -> 
         "yaw_spread_pybullet_raw": yaw_spread(DATASET_SETTINGS, shapes[0], canonical=False),
         "repeatability_std": repeatability(DATASET_SETTINGS, shapes[0]),
         "limit_surface": limit_surface_agreement(DATASET_SETTINGS),
+        "fidelity": fidelity([get_shape(name) for name in rest_shapes], legacy),
     }
 
 
-def _settings_json(settings: SimSettings) -> dict[str, float]:
+def _settings_json(settings: SimSettings) -> dict[str, Any]:
     return {
         "time_step_s": settings.time_step,
         "push_speed_m_s": settings.push_speed,
         "solver_iterations": settings.solver_iterations,
+        "support_layout": settings.support_layout,
+        "support_sink_m": settings.support_sink,
+        "solver_inertia_ratio": settings.solver_inertia_ratio,
     }

@@ -16,11 +16,20 @@ def register(groups: Subparsers) -> None:
         "sim",
         help="simulator pushes/s/core, vs a naive 6 mm/s 240 Hz setup, and fidelity",
         formatter_class=Formatter,
-        epilog="example:\n  pushbot bench sim --json",
+        epilog="example:\n  pushbot bench sim --json\n  pushbot bench sim --rest all --json",
     )
     sim.add_argument(
         "--pushes", type=int, default=20, help="pushes on each of the 4 bench shapes (default 20)"
     )
+    sim.add_argument(
+        "--rest", metavar="SHAPES", default="default",
+        help="shapes whose every distinct-CoM configuration is settled and its tilt measured: "
+        "'default' (6 shapes), 'all' (the 69, a few minutes) or NAME,NAME",
+    )  # fmt: skip
+    sim.add_argument(
+        "--no-legacy", action="store_true",
+        help="leave out the figures of the settings before dataset version 3",
+    )  # fmt: skip
     sim.add_argument("--json", action="store_true")
     sim.set_defaults(run=_sim)
 
@@ -80,11 +89,22 @@ def register(groups: Subparsers) -> None:
 
 
 def _sim(args: argparse.Namespace) -> int:
-    from pushbot.bench.sim import run_bench
+    from pushbot.bench.sim import REST_SHAPES, run_bench
+    from sim_backend.shapes import load_library
 
     if args.pushes < 4:
         raise InvalidInputError("--pushes must be at least 4")
-    result = run_bench(pushes=args.pushes)
+    library = load_library()
+    if args.rest == "default":
+        rest = REST_SHAPES
+    elif args.rest == "all":
+        rest = tuple(library)
+    else:
+        rest = tuple(name for name in args.rest.split(",") if name)
+        unknown = [name for name in rest if name not in library]
+        if unknown or not rest:
+            raise InvalidInputError(f"--rest: unknown shape {(unknown or [''])[0]!r}")
+    result = run_bench(pushes=args.pushes, rest_shapes=rest, legacy=not args.no_legacy)
     if args.json:
         print(strict_json(result))
         return 0
@@ -106,7 +126,33 @@ def _sim(args: argparse.Namespace) -> int:
         f"vs limit-surface model: {ls['mean_translation_error_mm']:.2f} mm, "
         f"{ls['mean_rotation_error_deg']:.2f}° mean error"
     )
+    _print_fidelity(result["fidelity"])
     return 0
+
+
+def _print_fidelity(fid: dict) -> None:
+    """The issue-27 figures: today's settings, the legacy ones beside them."""
+    legacy = fid.get("legacy", {})
+    qs, old = fid["quasistatic"], legacy.get("quasistatic")
+    print(f"vs quasi-static reference ({qs['cases']} cases; mean mm / ° (legacy), "
+          "target <= 1 mm, <= 1.5°):")  # fmt: skip
+    for k, row in enumerate(qs["by_ratio"]):
+        was = ""
+        if old:
+            o = old["by_ratio"][k]
+            was = f"   ({o['translation_mm']:.2f} / {o['rotation_deg']:.2f})"
+        print(f"  inertia ratio {row['inertia_ratio']:<6g} {row['translation_mm']:.2f} / "
+              f"{row['rotation_deg']:.2f}{was}")  # fmt: skip
+    rest = fid["rest"]
+    line = (f"at rest ({rest['configurations']} configurations): max tilt "
+            f"{rest['max_tilt_deg']:.2f}°, {rest['within_0_5_deg']} within 0.5°")  # fmt: skip
+    if "rest" in legacy:
+        o = legacy["rest"]
+        line += f"   (legacy {o['max_tilt_deg']:.2f}°, {o['within_0_5_deg']} within 0.5°)"
+    print(line)
+    worst = max(fid["hidden_state"].values(), key=lambda v: v["translation_mm"])
+    print(f"hidden state (trial vs fresh copy): up to {worst['translation_mm']:.2f} mm, "
+          f"{max(v['rotation_deg'] for v in fid['hidden_state'].values()):.2f}°")
 
 
 def _affordance(args: argparse.Namespace) -> int:

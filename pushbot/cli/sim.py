@@ -30,8 +30,10 @@ def register(groups: Subparsers) -> None:
     push.add_argument("--com", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Y"),
                       help="centre of mass in the object frame, m")  # fmt: skip
     push.add_argument(
-        "--inertia-ratio", type=float, default=1.0, help="scale of the uniform-density yaw inertia"
-    )
+        "--inertia-ratio", type=float, default=1.0,
+        help="scale of the uniform-density yaw inertia: recorded only, the solver pushes a "
+        "uniform plate (quasi-static pushing does not depend on it; docs/simulator.md)",
+    )  # fmt: skip
     push.add_argument("--yaw", type=float, default=0.0, help="object's world yaw, degrees")
     push.add_argument("--contact", type=float, required=True,
                       help="fraction of the perimeter from vertex 0, counter-clockwise, in [0, 1)")

@@ -40,12 +40,13 @@ def sample(shapes: list[Shape], configs: int, pushes: int, seed: int) -> list[tu
 
 def _run(task: tuple[Shape, int, list[tuple[int, float, float]]]) -> list[dict[str, Any]]:
     """Every variant on one (shape, configuration)'s chosen pushes."""
-    from sim_backend.physics import PushWorld, support_centres
+    from sim_backend.physics import PushWorld
     from sim_backend.simpush import PUSH_LENGTH_M
+    from sim_backend.supports import support_layout
 
     shape, c, pushes = task
     props = draw_configurations(shape.vertices, shape.name, 0)[c]
-    spheres = MultiPoint(support_centres(shape.vertices, DATASET_SETTINGS.support_points))
+    spheres = MultiPoint(support_layout(shape.vertices, DATASET_SETTINGS.support_layout))
     on_supports = spheres.convex_hull.contains(Point(props.com_x, props.com_y))
     rows = [{"shape": shape.name, "config": c, "push": k, "com_on_supports": on_supports}
             for k, _, _ in pushes]  # fmt: skip

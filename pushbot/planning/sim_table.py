@@ -49,7 +49,11 @@ class SimTable:
     def push(self, contact: np.ndarray, normal: np.ndarray, angle: float, length: float) -> None:
         pose = self.world.pose()
         R_back = rotation(-float(pose[2]))
-        out = self.world.push(R_back @ (contact - pose[:2]), R_back @ normal, angle, length)
+        # from rest at the dataset's yaw-0 pose, as the priors and the oracle's copies are:
+        # an object-frame push then has one outcome, whatever the trial did before
+        out = self.world.push_where_it_lies(
+            R_back @ (contact - pose[:2]), R_back @ normal, angle, length
+        )
         if out.tipped:
             raise SimulationError(
                 f"the object tipped over ({math.degrees(out.max_tilt):.0f}° from flat): planar "
