@@ -16,7 +16,7 @@ import numpy as np
 from sim_backend import quasistatic
 from sim_backend.geometry import perimeter_point
 from sim_backend.physics import PushWorld
-from sim_backend.planar import DATASET_SETTINGS, SimSettings, relative_pose
+from sim_backend.planar import DATASET_SETTINGS, SimSettings, relative_pose, rotation
 from sim_backend.properties import ObjectProperties, draw_configurations
 from sim_backend.shapes import Shape
 
@@ -179,18 +179,19 @@ def hidden_state(shape: Shape, props: ObjectProperties, yaw: float = 1.1) -> dic
         world.load_object(shape.vertices, props)
         fresh = world.push_from_rest(0.0, contact, normal, angle, 0.03).delta
     table = SimTable(shape.vertices, props, np.array([0.12, -0.07, yaw]))
+
+    def push(contact: np.ndarray, normal: np.ndarray, angle: float) -> np.ndarray:
+        """The table's push (it takes world points), returning the object's pose before."""
+        pose = table.world.pose()
+        r = rotation(float(pose[2]))
+        table.push(pose[:2] + r @ contact, r @ normal, angle, 0.03)
+        return pose
+
     try:
         for s, a in TRIAL_PUSHES:
-            c, n = perimeter_point(shape.vertices, s)
-            pose = table.world.pose()
-            r = np.array([[math.cos(pose[2]), -math.sin(pose[2])],
-                          [math.sin(pose[2]), math.cos(pose[2])]])  # fmt: skip
-            table.push(pose[:2] + r @ c, r @ n, math.radians(a), 0.03)
-        pose = table.world.pose()
-        r = np.array([[math.cos(pose[2]), -math.sin(pose[2])],
-                      [math.sin(pose[2]), math.cos(pose[2])]])  # fmt: skip
-        table.push(pose[:2] + r @ contact, r @ normal, angle, 0.03)
-        middle = relative_pose(pose, table.world.pose())
+            push(*perimeter_point(shape.vertices, s), math.radians(a))
+        before = push(contact, normal, angle)
+        middle = relative_pose(before, table.world.pose())
     finally:
         table.close()
     return {

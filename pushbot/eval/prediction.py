@@ -56,11 +56,15 @@ class _Scores:
         self.within: list[np.ndarray] = []  # (k, 2): per-component within 1σ, 2σ
         self.cop_error: list[np.ndarray] = []  # identified pressure centre vs the true CoM (m)
         self.mu_error: list[np.ndarray] = []  # identified μ_c vs the true one
+        self.ratio: list[np.ndarray] = []  # the drawn yaw-inertia ratio of each test push
 
-    def add(self, mean: torch.Tensor, std: torch.Tensor | None, truth: torch.Tensor) -> None:
+    def add(
+        self, mean: torch.Tensor, std: torch.Tensor | None, truth: torch.Tensor, ratio: float
+    ) -> None:
         err = (mean - truth).double()
         self.translation.append(torch.linalg.vector_norm(err[..., :2], dim=-1).flatten().numpy())
         self.rotation.append(err[..., 2].abs().flatten().numpy())
+        self.ratio.append(np.full(self.translation[-1].size, ratio))
         if std is not None:
             z = (err.abs() / std.double()).reshape(-1)
             self.within.append(torch.stack([z <= 1.0, z <= 2.0], -1).numpy())
@@ -78,6 +82,14 @@ class _Scores:
         t = np.concatenate(self.translation) * 1000.0
         r = np.degrees(np.concatenate(self.rotation))
         out: dict[str, Any] = {"translation_mm": trimmed_stats(t), "rotation_deg": trimmed_stats(r)}
+        ratio = np.concatenate(self.ratio)
+        out["by_inertia_ratio"] = [
+            {"ratio": label, "test_pushes": int(keep.sum()),
+             "translation_mm": trimmed_stats(t[keep])["mean"] if keep.any() else None,
+             "rotation_deg": trimmed_stats(r[keep])["mean"] if keep.any() else None}
+            for label, keep in (("< 0.1", ratio < 0.1), ("0.1-10", (ratio >= 0.1) & (ratio <= 10)),
+                                ("> 10", ratio > 10))
+        ]  # fmt: skip
         if self.within:
             w = np.concatenate(self.within)
             out["within_1sigma"] = float(w[:, 0].mean())
@@ -151,6 +163,7 @@ def evaluate_prediction(
                     t.physics, t.physics_rms = f.physics, f.physics_rms
                     t.physics_params = f.physics_params
         truth = np.stack([t.outcomes[PRIORS:] for t in first])
+        ratio = float(np.asarray(cols["inertia_ratio"])[0])
         abs_t.append(np.hypot(truth[..., 0], truth[..., 1]).ravel())
         abs_r.append(np.abs(truth[..., 2]).ravel())
         for name, (_, m) in zip(names, loaded, strict=True):
@@ -161,11 +174,11 @@ def evaluate_prediction(
                     mean, std, _ = m.model(batch, priors=PRIORS)
                 scale = m.normalisation.scale()
                 true = batch["outcomes"][:, PRIORS:] * scale
-                scores[name].add(mean * scale, None if std is None else std * scale, true)
+                scores[name].add(mean * scale, None if std is None else std * scale, true, ratio)
         for name in references:
             batch = to_torch(collate(first), REFERENCE_NORMALISATION, torch.device("cpu"))
             mean, std, aux = REFERENCES[name](batch, PRIORS)
-            scores[name].add(mean, std, batch["outcomes"][:, PRIORS:])
+            scores[name].add(mean, std, batch["outcomes"][:, PRIORS:], ratio)
             scores[name].add_identification(aux, batch)
     mean_t = float(np.concatenate(abs_t).mean() * 1000.0)
     mean_r = float(np.degrees(np.concatenate(abs_r).mean()))
@@ -222,4 +235,15 @@ def markdown_table(report: dict[str, Any]) -> str:
             lines.append(f"| {name} | {cop['mean']:.1f} | {cop['median']:.1f} "
                          f"| {i['within_5mm_of_com']:.0%} | {mu['mean']:.2f} "
                          f"| {mu['median']:.2f} |")  # fmt: skip
+    lines += ["", "By the drawn yaw-inertia ratio (trimmed means, translation mm / rotation °):",
+              "", "| model | " + " | ".join(
+                  f"ratio {b['ratio']} ({b['test_pushes']} pushes)"
+                  for b in next(iter(report["models"].values()))["by_inertia_ratio"]) + " |",
+              "|---|---|---|---|"]  # fmt: skip
+    for name, r in report["models"].items():
+        cells = " | ".join(
+            "–" if b["test_pushes"] == 0 else f"{b['translation_mm']:.2f} / {b['rotation_deg']:.2f}"
+            for b in r["by_inertia_ratio"]
+        )
+        lines.append(f"| {name} | {cells} |")
     return "\n".join(lines) + "\n"
