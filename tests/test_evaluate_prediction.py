@@ -69,6 +69,14 @@ def test_report_has_table3_keys_for_every_model(
     table = out_md.read_text()
     assert "| anp |" in table and "| knn |" in table and table in capsys.readouterr().out
     assert "| physics |" in table and "pressure centre vs CoM" in table
+    # the error by the drawn inertia ratio covers every test push once
+    for name, r in models.items():
+        assert sum(b["test_pushes"] for b in r["by_inertia_ratio"]) == report["test_pushes"], name
+    # the paired difference from physics: zero for physics itself, with a noise estimate
+    assert models["physics"]["vs_physics"]["translation_mm"] == 0.0
+    knn = models["knn"]["vs_physics"]
+    assert knn["translation_mm"] > 0 and knn["translation_se_mm"] > 0
+    assert "By the drawn yaw-inertia ratio" in table and "paired" in table
 
 
 def test_every_model_sees_the_same_tuples(tiny_dataset: Path, tiny_checkpoint: Path) -> None:

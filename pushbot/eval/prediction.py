@@ -9,6 +9,7 @@ std are also scored for calibration: the fraction of per-component errors within
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -57,6 +58,20 @@ class _Scores:
         self.cop_error: list[np.ndarray] = []  # identified pressure centre vs the true CoM (m)
         self.mu_error: list[np.ndarray] = []  # identified μ_c vs the true one
         self.ratio: list[np.ndarray] = []  # the drawn yaw-inertia ratio of each test push
+        self.shard_ends: list[int] = []  # how many arrays were added when each shard ended
+
+    def end_shard(self) -> None:
+        self.shard_ends.append(len(self.translation))
+
+    def per_shard(self) -> np.ndarray:
+        """(shards, 2): each shard's plain mean translation (mm) and rotation (deg) error."""
+        out, start = [], 0
+        for end in self.shard_ends:
+            t = np.concatenate(self.translation[start:end]) * 1000.0
+            r = np.degrees(np.concatenate(self.rotation[start:end]))
+            out.append((t.mean(), r.mean()))
+            start = end
+        return np.array(out)
 
     def add(
         self, mean: torch.Tensor, std: torch.Tensor | None, truth: torch.Tensor, ratio: float
@@ -180,9 +195,22 @@ def evaluate_prediction(
             mean, std, aux = REFERENCES[name](batch, PRIORS)
             scores[name].add(mean, std, batch["outcomes"][:, PRIORS:], ratio)
             scores[name].add_identification(aux, batch)
+        for s in scores.values():
+            s.end_shard()
     mean_t = float(np.concatenate(abs_t).mean() * 1000.0)
     mean_r = float(np.degrees(np.concatenate(abs_r).mean()))
     results = {n: s.result() for n, s in scores.items()}
+    if "physics" in scores and len(shards) > 1:
+        # the evaluation's noise: each model's mean error minus physics's on the same tuples,
+        # per shard, with the standard error of that paired difference over the shards
+        base = scores["physics"].per_shard()
+        for name, s in scores.items():
+            diff = s.per_shard() - base
+            se = diff.std(axis=0, ddof=1) / math.sqrt(len(diff))
+            results[name]["vs_physics"] = {
+                "translation_mm": float(diff[:, 0].mean()), "translation_se_mm": float(se[0]),
+                "rotation_deg": float(diff[:, 1].mean()), "rotation_se_deg": float(se[1]),
+            }  # fmt: skip
     for r in results.values():  # the targets are stated relative to the mean motion
         r["translation_pct_of_motion"] = 100.0 * r["translation_mm"]["mean"] / mean_t
         r["rotation_pct_of_motion"] = 100.0 * r["rotation_deg"]["mean"] / mean_r
@@ -246,4 +274,13 @@ def markdown_table(report: dict[str, Any]) -> str:
             for b in r["by_inertia_ratio"]
         )
         lines.append(f"| {name} | {cells} |")
+    paired = {n: r["vs_physics"] for n, r in report["models"].items()
+              if "vs_physics" in r and n != "physics"}  # fmt: skip
+    if paired:
+        lines += ["", "Against `physics` on the same tuples (plain per-shard means; ± the paired "
+                  "standard error over the shards, the evaluation's noise):", "",
+                  "| model | translation (mm) | rotation (°) |", "|---|---|---|"]  # fmt: skip
+        for name, v in paired.items():
+            lines.append(f"| {name} | {v['translation_mm']:+.2f} ± {v['translation_se_mm']:.2f} "
+                         f"| {v['rotation_deg']:+.2f} ± {v['rotation_se_deg']:.2f} |")  # fmt: skip
     return "\n".join(lines) + "\n"
