@@ -552,15 +552,24 @@ class PushWorld:
         """Push the object from where it lies as the dataset pushes it: from rest at the world
         origin and yaw 0, the outcome moved back to its pose. The outcome then depends on the
         object-frame push alone, never on the world pose or on earlier pushes (pybullet's floor
-        friction has a 90° period in the world yaw: docs/simulator.md); the object ends at its
-        pose moved by the outcome, at rest.
+        friction has a 90° period in the world yaw: docs/simulator.md); the object ends as the
+        push left it, moved back by its pose.
         """
         pose0 = self.pose()
         out = self.push_from_rest(0.0, contact, inward_normal, angle, length)
-        placed = out.placed(pose0)
-        self.set_pose(placed.pose_after)
-        self.settle()
-        return placed
+        self._move_body(pose0)
+        return out.placed(pose0)
+
+    def _move_body(self, frame: np.ndarray) -> None:
+        """Move the object as it lies (height and tilt kept, at rest) by the planar `frame`."""
+        c = self.client
+        position, quat = p.getBasePositionAndOrientation(self.body, physicsClientId=c)
+        xy = rotation(float(frame[2])) @ np.array(position[:2]) + np.asarray(frame[:2])
+        turn = p.getQuaternionFromEuler([0.0, 0.0, float(frame[2])])
+        _, turned = p.multiplyTransforms([0, 0, 0], turn, [0, 0, 0], quat)
+        p.resetBasePositionAndOrientation(self.body, [xy[0], xy[1], position[2]], turned,
+                                          physicsClientId=c)  # fmt: skip
+        p.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
 
     def _park_pusher(self) -> None:
         self._place_pusher(self._park)

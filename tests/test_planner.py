@@ -190,7 +190,8 @@ def test_every_planner_starts_from_the_same_priors_in_the_final_pose_frame():
 def test_an_object_that_tips_over_ends_the_trial(predictor):
     """Without the tip stops this light object, its centre of mass near an edge, tips over."""
     shape = get_shape("rect_10x8")
-    props = draw_configurations(shape.vertices, shape.name, 0)[0]  # light, CoM far off-centre
+    # light, its CoM (45, 30) mm: 5 mm from the +x edge, on μ_s 0.8
+    props = draw_configurations(shape.vertices, shape.name, 0)[23]
     no_stops = replace(DATASET_SETTINGS, tip_stop_gap=None)
     table = SimTable(shape.vertices, props, np.array([0.0, 0.0, 0.3]), no_stops)
     with pytest.raises(SimulationError, match="tipped over"):
