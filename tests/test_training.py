@@ -39,6 +39,10 @@ def test_train_writes_checkpoint_and_curves_and_resumes(tiny_dataset: Path, tmp_
     loaded = load_checkpoint(out)
     assert loaded.name == "anp" and not loaded.model.training
     assert loaded.representation.crop_px == 32
+    # the epoch of the lowest validation loss is kept beside the last
+    best = read_payload(out.with_name("anp.best.pt"))
+    lowest = min(rows, key=lambda r: float(r["val_loss"]))
+    assert best["epoch"] == int(lowest["epoch"])
 
 
 @pytest.mark.slow

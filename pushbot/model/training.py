@@ -219,6 +219,25 @@ def _distributed(device: torch.device) -> tuple[int, int]:
     return (dist.get_rank(), world) if world > 1 else (0, 1)
 
 
+def best_path(out: Path) -> Path:
+    """Where training keeps the checkpoint of its lowest validation loss: `CKPT.best.pt`."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}.best{out.suffix}")
+
+
+def _keep_best(history: list[dict[str, float]], out: Path) -> None:
+    """Copy the checkpoint just written to `best_path` when its epoch is complete and has the
+    lowest validation loss so far (the epoch to ship; later ones may over-fit)."""
+    last = history[-1]
+    losses = [h["val_loss"] for h in history if h["complete"] and math.isfinite(h["val_loss"])]
+    if not (last["complete"] and math.isfinite(last["val_loss"])):
+        return
+    if last["val_loss"] > min(losses):
+        return
+    data = Path(out).read_bytes()
+    atomic_write(best_path(out), lambda tmp: Path(tmp).write_bytes(data))
+
+
 def _any(flag: bool, world: int, device: torch.device) -> bool:
     """True on every rank when ``flag`` is true on any (so ranks stop together)."""
     if world == 1:
@@ -347,6 +366,7 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
                 cfg.out,
             )  # fmt: skip
             write_curves(history, cfg.out)
+            _keep_best(history, cfg.out)
             if cfg.progress:
                 h = history[-1]
                 tqdm.write(f"epoch {epoch}: train loss {train_loss:.4f}, validation loss "
