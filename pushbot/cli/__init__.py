@@ -11,6 +11,7 @@ May import: pushbot_base, hardware, sim_backend, calibration, pushbot.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from collections.abc import Callable, Iterator, Sequence
@@ -60,7 +61,13 @@ class Terminated(KeyboardInterrupt):
 def terminate_as_interrupt() -> Iterator[None]:
     """While a command runs in the main thread, SIGTERM raises `Terminated`."""
 
+    owner = os.getpid()
+
     def terminate(signum: int, frame: object) -> None:
+        if os.getpid() != owner:  # a forked worker (a Pool's, ended by SIGTERM): die quietly
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            os.kill(os.getpid(), signal.SIGTERM)
+            return
         signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut the stop short
         raise Terminated()
 

@@ -44,14 +44,15 @@ REGULARISATION = 0.3
 class StdCalibration:
     """std_k = sqrt((residual · rms_k)² + (relative · |mean_k|)² + floor_k²), per component.
 
-    The defaults were chosen on the train split's fits (171 shards, 123,120 test pushes) by
-    `python scripts/calibrate_physics_std.py data/simpush_train`: there 75% of the errors fall
-    within 1σ and 90% within 2σ (heavier tails than a Gaussian's 68% / 95%).
+    The defaults were chosen on the train split's fits of dataset version 3 (171 shards, 123,120
+    test pushes) by `python scripts/calibrate_physics_std.py data/simpush_train`: there 75% of
+    the errors fall within 1σ and 90% within 2σ (heavier tails than a Gaussian's 68% / 95%).
+    On version 2 they were residual (1.5, 1.5, 1.25), floor (0.3 mm, 0.3 mm, 2°).
     """
 
-    residual: tuple[float, float, float] = (1.5, 1.5, 1.25)
+    residual: tuple[float, float, float] = (1.25, 1.25, 1.5)
     relative: tuple[float, float, float] = (0.0, 0.0, 0.05)
-    floor: tuple[float, float, float] = (0.0003, 0.0003, math.radians(2.0))
+    floor: tuple[float, float, float] = (0.001, 0.001, math.radians(0.6))
 
 
 CALIBRATION = StdCalibration()
