@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +31,20 @@ def fitted_dataset(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory)
     assert main(["dataset", "physics", "--data", str(copy), "--tuples", "4",
                  "--no-progress"]) == 0  # fmt: skip
     return copy
+
+
+def test_fitting_with_workers_ends_without_a_traceback(tiny_dataset: Path, tmp_path: Path):
+    """The pool's workers are ended by SIGTERM; the command's own SIGTERM handler (inherited by
+    fork) must not turn that into a traceback per worker."""
+    copy = tmp_path / "tiny"
+    shutil.copytree(tiny_dataset, copy)
+    r = subprocess.run(
+        [sys.executable, "-m", "pushbot.cli", "dataset", "physics", "--data", str(copy),
+         "--tuples", "2", "--workers", "2", "--no-progress"],
+        capture_output=True, text=True, timeout=170,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr and "Terminated" not in r.stderr, r.stderr
 
 
 def test_cached_fits_turn_with_the_tuple(fitted_dataset: Path):
