@@ -113,11 +113,24 @@ def test_invalid_polygon_file_is_refused(tmp_path):
     assert r.returncode == 2 and "bowtie" in r.stderr and "intersect" in r.stderr
 
 
+def test_bench_sim_refuses_an_unknown_rest_shape():
+    r = cli("bench", "sim", "--rest", "rect_10x8,nope")
+    assert r.returncode == 2 and "nope" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
 @pytest.mark.slow
 def test_bench_sim_reports_consistent_figures():
-    r = cli("bench", "sim", "--pushes", "4", "--json")
+    r = cli("bench", "sim", "--pushes", "4", "--rest", "rect_10x8", "--no-legacy", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
+    # issue 27's figures: every drawn ratio against the quasi-static reference, each of the
+    # shape's 10 distinct CoMs at rest, the hidden-state check on three planning objects
+    fidelity = out["fidelity"]
+    ratios = [row["inertia_ratio"] for row in fidelity["quasistatic"]["by_ratio"]]
+    assert ratios[0] == 0.01 and ratios[-1] == 100 and len(ratios) == 9
+    assert fidelity["rest"]["configurations"] == 10 and fidelity["rest_shapes"] == ["rect_10x8"]
+    assert fidelity["rest"]["max_tilt_deg"] <= 0.5
+    assert len(fidelity["hidden_state"]) == 3 and "legacy" not in fidelity
     rate, naive = out["pushes_per_s_per_core"], out["naive_pushes_per_s_per_core"]
     assert rate > 0 and naive > 0 and out["pushes_per_shape"] == 4
     # the speedup is the dataset settings' rate over the reference settings' (a figure that is
