@@ -40,7 +40,8 @@ def register(groups: Subparsers) -> None:
         epilog="example:\n  pushbot bench affordance --json\n  pushbot bench affordance --model "
         "physics --json",
     )
-    aff.add_argument("--checkpoint", type=Path, help="default: the shipped checkpoint")
+    aff.add_argument("--checkpoint", type=Path,
+                     help="a network checkpoint (default: none, the physics model)")  # fmt: skip
     aff.add_argument("--model", help="'physics' (the identified quasi-static model, no "
                      "checkpoint; also times its fit), or the model the checkpoint must hold")
     aff.add_argument("--repeats", type=int, default=20)

@@ -116,7 +116,8 @@ def register(groups: Subparsers) -> None:
     plan.add_argument("--distance", type=float, default=0.3, help="m from the object to its target")
     plan.add_argument("--max-steps", type=int, default=14)
     plan.add_argument("--threshold", type=float, default=0.03, help="success radius, m")
-    plan.add_argument("--checkpoint", type=Path, help="default: the shipped checkpoint")
+    plan.add_argument("--checkpoint", type=Path,
+                      help="a network checkpoint (default: none, the physics model)")
     plan.add_argument("--model", help="'physics' (the quasi-static model identified from the "
                       "priors, no checkpoint), or the model the checkpoint must hold")  # fmt: skip
     plan.add_argument("--workers", type=int, default=1)

@@ -55,7 +55,8 @@ def register(groups: Subparsers) -> None:
         type=Path,
         action="append",
         default=[],
-        help="another model to offer beside the shipped one (repeatable)",
+        help="another checkpoint to offer beside physics (the default) and the shipped hybrid "
+        "(repeatable)",
     )
     serve.add_argument("--pushes", type=int, default=12, help="prior pushes per session")
     serve.add_argument("--nominal-mount", action="store_true", help=NOMINAL_MOUNT_HELP)

@@ -68,7 +68,8 @@ def register(groups: Subparsers) -> None:
     trial.add_argument("--planner", default="proposed", help="proposed, baseline")
     trial.add_argument("--max-steps", type=int, default=14)
     trial.add_argument("--threshold", type=float, default=0.03, help="success radius, m")
-    trial.add_argument("--checkpoint", type=Path, help="default: the shipped checkpoint")
+    trial.add_argument("--checkpoint", type=Path,
+                       help="a network checkpoint (default: none, the physics model)")
     trial.add_argument("--model", help="'physics' (identified from the priors, no checkpoint), "
                        "or the model the checkpoint must hold")  # fmt: skip
     trial.add_argument("--resume", action="store_true")

@@ -11,9 +11,10 @@ from pushbot.model.predictors import PHYSICS, PhysicsPredictor
 
 
 def load_predictor(model: str | None = None, checkpoint: Path | None = None) -> Any:
-    """``physics`` (no checkpoint), or the network in ``checkpoint`` (default: the shipped one);
+    """``physics`` (no checkpoint; the default when neither is given: docs/model.md says why),
+    or the network in ``checkpoint`` (with a ``model`` name and no checkpoint, the shipped one);
     a ``model`` name other than the checkpoint's is refused in one line."""
-    if model == PHYSICS:
+    if model == PHYSICS or (model is None and checkpoint is None):
         if checkpoint is not None:
             raise InvalidInputError("the physics model takes no checkpoint; drop --checkpoint")
         return PhysicsPredictor()

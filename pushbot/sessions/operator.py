@@ -36,7 +36,10 @@ from pushbot.sessions.runners import (
     trial_session,
 )
 
+#: The label of the shipped network checkpoint (`hybrid`), offered beside the default physics.
 SHIPPED = "shipped"
+#: The default model's label: `pushbot.model.predictors.PHYSICS` (not imported: it loads torch).
+PHYSICS = "physics"
 
 
 class OperatorState(Enum):
@@ -77,7 +80,7 @@ class Operator:
             rig.config.safety,
         )
         self.observer = Observers([self.recorder, _TrialWatch(self), *(observers or [])])
-        self.checkpoints = checkpoints or {SHIPPED: None}
+        self.checkpoints = checkpoints or {PHYSICS: None, SHIPPED: None}
         self.model = next(iter(self.checkpoints))
         self.planner = "proposed"
         self.pushes, self.seed, self.config = pushes, seed, config
@@ -224,14 +227,15 @@ class Operator:
 
     def _predictor(self) -> Any:
         if self.model not in self._predictors:
+            from pushbot.model.checkpoint import shipped_checkpoint
             from pushbot.model.loader import load_predictor
-            from pushbot.model.predictors import PHYSICS
 
             self.say(f"loading model {self.model}")
             if self.model == PHYSICS:  # identified from the priors: no checkpoint
                 self._predictors[self.model] = load_predictor(PHYSICS)
             else:
-                self._predictors[self.model] = load_predictor(None, self.checkpoints[self.model])
+                path = self.checkpoints[self.model] or shipped_checkpoint()
+                self._predictors[self.model] = load_predictor(None, path)
         return self._predictors[self.model]
 
     # ---- trial pacing ---------------------------------------------------------------------

@@ -20,21 +20,20 @@ def serve(
     """Serve the operator UI for the rig of `config` (sessions and one recording in `out`);
     prints the operator's address (the one line with `token`) first and the recording's path
     last, which it returns. A real camera without hand-eye file needs `nominal_mount`."""
+    from pushbot.model.predictors import PHYSICS
     from pushbot.rig.build import build_rig, camera_mount, load_rig_config
     from pushbot.sessions.operator import SHIPPED, Operator
     from pushbot.ui.app import WebUI
     from pushbot.ui.server import open_server, operator_url, stop_server
 
-    models: dict[str, Path | None] = {SHIPPED: None}
+    # the default first: the quasi-static model identified from the priors (no file)
+    models: dict[str, Path | None] = {PHYSICS: None, SHIPPED: None}
     if checkpoints:
         from pushbot.model.checkpoint import load_checkpoint
 
         for path in checkpoints:
             load_checkpoint(path)  # refuse a bad file before serving
             models[path.name] = path
-    from pushbot.model.predictors import PHYSICS
-
-    models[PHYSICS] = None  # the quasi-static model identified from the priors: no file
     out = out or Path("runs") / time.strftime("serve-%Y%m%d-%H%M%S")
     rig_config = load_rig_config(config)
     camera_mount(rig_config, nominal_mount)  # refused before anything connects
