@@ -140,9 +140,11 @@ def test_bench_sim_reports_consistent_figures():
     hours = out["full_dataset_pushes"] / (rate * out["cores"]) / 3600
     assert out["full_dataset_hours_this_machine"] == pytest.approx(hours)
     assert out["determinism_bitwise"] is True
-    # the two settings agree to well under a mm / degree, but are not the same simulation
-    assert 0 < out["vs_reference_max_translation_mm"] < 2
-    assert 0 < out["vs_reference_max_rotation_deg"] < 2
+    # the two settings are not the same simulation; since dataset version 3's stiffer floor
+    # 20 iterations at 12 mm/s converge less (0.7 mm mean, 4 mm worst of 160 pushes against the
+    # 6 mm/s reference: docs/simulator.md), so the bound is the measured worst with a margin
+    assert 0 < out["vs_reference_max_translation_mm"] < 5
+    assert 0 < out["vs_reference_max_rotation_deg"] < 6
     # world-yaw independence holds by construction; pybullet's own anisotropy is what it removes
     assert max(out["yaw_spread"].values()) < 1e-3
     assert out["yaw_spread_pybullet_raw"]["dx_mm"] > 0.5

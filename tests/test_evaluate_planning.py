@@ -35,6 +35,10 @@ def test_a_small_protocol_reports_table_7(tmp_path, capsys):
         assert row == {k: stats[k] for k in row}, name  # one object: its row is the whole
         cells += [f"{stats['mean_pushes']:.1f} ± 0.0", "100%"]
     assert f"| rect_18x5 | {' | '.join(cells)} |" in table.read_text()
+    # every trial is kept, so that a failure can be looked at
+    (trial,) = report["rows"]
+    assert trial["object"] == "rect_18x5" and set(trial["results"]) == {"proposed", "baseline"}
+    assert trial["results"]["proposed"]["pushes"] == report["planners"]["proposed"]["mean_pushes"]
     assert plot.stat().st_size > 5000
     assert "proposed pushes" in capsys.readouterr().out
 
@@ -51,7 +55,8 @@ def test_the_same_seed_gives_the_same_report(tmp_path):
 @pytest.mark.slow
 def test_update_priors_adds_the_updating_planner(tmp_path):
     out = tmp_path / "p.json"
-    args = "evaluate planning --objects rect_18x5 --configs 1 --targets 1 --planners proposed"
+    # an L (on a long box the refitted physics model picks the same pushes: the same path)
+    args = "evaluate planning --objects l_shape_18x8 --configs 1 --targets 1 --planners proposed"
     assert main([*args.split(), "--update-priors", "--json", str(out)]) == 0
     planners = json.loads(out.read_text())["planners"]
     assert set(planners) == {"proposed", "proposed_update"}

@@ -165,6 +165,8 @@ def aggregate(rows: Sequence[dict[str, Any]], protocol: Protocol) -> dict[str, A
             "trials": len(rows),
             "pushes_count_failures_as": max_steps,
         },
+        # every trial, for looking at the failures: object, configuration, target, per planner
+        "rows": list(rows),
     }
 
 
