@@ -1,8 +1,9 @@
 """`pushbot demo`: the whole method on the pybullet stand-ins, from a fresh install.
 
 An unseen test object with random properties on the simulated table; the simulated eye-in-hand
-camera and arm; hand-eye calibration done in the stand-in; the shipped checkpoint; 12 prior
-pushes; then the planner pushes the object to a target 30 cm away, all recorded to one .rrd.
+camera and arm; hand-eye calibration done in the stand-in; the default model (`physics`,
+identified from the priors); 12 prior pushes; then the planner pushes the object to a target
+30 cm away, all recorded to one .rrd.
 
 May import: pushbot_base, hardware, sim_backend, calibration, pushbot.errors, pushbot.rig,
 pushbot.model, pushbot.planning, pushbot.sessions, pushbot.ui.

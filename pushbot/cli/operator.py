@@ -68,7 +68,8 @@ def register(groups: Subparsers) -> None:
         formatter_class=Formatter,
         description="No hardware, no downloads: a pybullet table with an unseen test object of "
         "random properties, the simulated camera and arm, hand-eye calibration in the stand-in, "
-        "the shipped checkpoint, 12 prior pushes, then planning to a target 30 cm away - live in "
+        "the default model (physics, identified from the priors), 12 prior pushes, then planning "
+        "to a target 30 cm away - live in "
         "the web UI (address printed first) and recorded to a .rrd (path printed last). "
         "--headless runs the same without the UI and prints a table of the pushes.",
         epilog="examples:\n  pushbot demo\n  pushbot demo --headless --seed 3 --json demo.json"
