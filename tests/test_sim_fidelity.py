@@ -83,11 +83,18 @@ def test_supports_fit_pybullet_and_carry_every_drawn_com(name):
     assert com_region(shape.vertices).area > 0.6 * hull.area
 
 
+#: The 69 shapes in 6 groups, so that the test workers share the 690 rests.
+REST_GROUPS = 6
+
+
 @pytest.mark.slow
-def test_every_configuration_of_every_shape_rests_flat():
-    """Each of the 690 distinct-CoM configurations, after the dataset's settle and at rest."""
-    result = ref.rest_tilts(list(load_library().values()))
-    assert result["configurations"] == 690
+@pytest.mark.parametrize("group", range(REST_GROUPS))
+def test_every_configuration_of_every_shape_rests_flat(group):
+    """Each of the 690 distinct-CoM configurations (10 per shape), after the dataset's settle
+    and at rest: one group of the shapes per test."""
+    shapes = list(load_library().values())[group::REST_GROUPS]
+    result = ref.rest_tilts(shapes)
+    assert result["configurations"] == 10 * len(shapes)
     assert result["max_tilt_deg"] <= 0.5, result["worst"]
 
 
