@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from shapely.geometry import MultiPoint, Point, Polygon
+from shapely.geometry import Point, Polygon
 
 from sim_backend.bullet import p
 from sim_backend.errors import SimulationError
@@ -44,7 +44,7 @@ from sim_backend.planar import (
     wrap_angle,
 )
 from sim_backend.properties import ObjectProperties
-from sim_backend.supports import hull_corners, support_layout
+from sim_backend.supports import carries, hull_corners, support_layout
 
 PUSHER_MASS = 1.0
 PUSHER_MAX_FORCE = 50.0
@@ -236,8 +236,7 @@ class PushWorld:
             p.removeBody(self.body, physicsClientId=self.client)
         com = np.array([props.com_x, props.com_y])
         supports = support_layout(vertices, s.support_layout)
-        carried = MultiPoint([tuple(q) for q in supports]).convex_hull.buffer(1e-4)
-        if s.support_layout == "hull_corners" and not carried.contains(Point(*com)):
+        if s.support_layout == "hull_corners" and not carries(supports, (com[0], com[1])):
             raise SimulationError(
                 f"the centre of mass ({com[0] * 1e3:.1f}, {com[1] * 1e3:.1f}) mm lies outside "
                 "the hull of the object's supports: it would not rest flat (keep it inside "

@@ -61,12 +61,9 @@ def check_properties(props: ObjectProperties, shape: Shape) -> None:
         raise InvalidInputError(
             f"--com {props.com_x} {props.com_y} is outside the convex hull of {shape.name!r}"
         )
-    from shapely.geometry import MultiPoint
+    from sim_backend.supports import carries, support_layout
 
-    from sim_backend.supports import support_layout
-
-    supports = MultiPoint([tuple(q) for q in support_layout(shape.vertices)]).convex_hull
-    if not supports.covers(Point(props.com_x, props.com_y)):
+    if not carries(support_layout(shape.vertices), (props.com_x, props.com_y)):
         raise InvalidInputError(
             f"--com {props.com_x} {props.com_y} is too near the rim of {shape.name!r}: outside "
             "its supports' hull, where the object would not rest flat"

@@ -141,6 +141,12 @@ def support_layout(vertices: np.ndarray, layout: str = "hull_corners") -> np.nda
     return np.vstack([corners, *far]) if far else corners
 
 
+def carries(supports: np.ndarray, com: tuple[float, float], tolerance: float = 1e-4) -> bool:
+    """Whether the supports' hull holds the CoM (within `tolerance` m): the object rests on them."""
+    hull = MultiPoint([tuple(q) for q in supports]).convex_hull
+    return bool(hull.buffer(tolerance).contains(Point(*com)))
+
+
 def com_region(vertices: np.ndarray) -> Polygon:
     """Where a CoM may lie for the object to rest flat on its supports: `COM_RIM` inside the
     footprint's convex hull and `COM_MARGIN` inside the supports' hull."""
