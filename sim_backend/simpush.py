@@ -235,8 +235,8 @@ def _check_compatible(plan: GenerationPlan, manifest: dict[str, Any]) -> None:
     if manifest.get("version") != header["version"]:
         raise DatasetError(
             f"{plan.out}: a dataset of version {manifest.get('version')}, and this pushbot "
-            f"writes version {header['version']} ({header['changes']}): old versions are read, "
-            "not extended; use another --out"
+            f"writes version {header['version']} (its manifest says what changed): old versions "
+            "are read, not extended; use another --out"
         )
     for key in ("format", "seed", "settings", "mask"):
         if manifest.get(key) != header[key]:

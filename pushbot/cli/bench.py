@@ -103,8 +103,10 @@ def _sim(args: argparse.Namespace) -> int:
     else:
         rest = tuple(name for name in args.rest.split(",") if name)
         unknown = [name for name in rest if name not in library]
-        if unknown or not rest:
-            raise InvalidInputError(f"--rest: unknown shape {(unknown or [''])[0]!r}")
+        if not rest:
+            raise InvalidInputError("--rest: no shape named (default, all or NAME,NAME)")
+        if unknown:
+            raise InvalidInputError(f"--rest: unknown shape {unknown[0]!r}")
     result = run_bench(pushes=args.pushes, rest_shapes=rest, legacy=not args.no_legacy)
     if args.json:
         print(strict_json(result))
