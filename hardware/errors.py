@@ -28,6 +28,11 @@ class SafetyError(PushbotError):
     """The safety layer refused a command before anything moved; the message gives the reason."""
 
 
+class TablePlaneError(SafetyError):
+    """The table plane perception fitted disagrees with the config's table: the config or the
+    camera's calibration is wrong (bad input: nothing moved)."""
+
+
 class DeviceError(PushbotError):
     """A device reported a failure; `code` is the device's own error code where it gave one."""
 

@@ -6,12 +6,16 @@ file imports this module, and only building a simulated rig imports the simulato
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
+
+import numpy as np
 
 from hardware.config import CameraConfig, PusherConfig
 from hardware.config_schema import require
 from hardware.registry import register_world
+from hardware.types import transform
 from sim_backend.properties import INERTIA_RATIO_RANGE, SUPPORTED_FRICTION, SUPPORTED_MASS_KG
 
 #: The top-level section of the world the simulated devices share.
@@ -143,6 +147,44 @@ class OtherObjectConfig:
         return f"shape {self.shape!r}" if self.shape is not None else f"polygon {self.polygon!r}"
 
 
+#: How far the simulated table may be raised or lowered in the base frame (m), and tilted (°).
+MAX_TABLE_OFFSET_M = 0.1
+MAX_TABLE_TILT_DEG = 10.0
+
+
+@dataclass(frozen=True)
+class SimTableConfig:
+    """Where the simulated table lies in the robot's base frame: its surface `z` (m) above the
+    base's origin, tilted `tilt_deg` about a line through that point, rising towards
+    `rise_towards_deg` (0: the base's +x, 90: +y). The physics stays on a flat table; the arm
+    and the camera are posed so that in the base frame the table is raised and tilted (a table
+    that is not where the rig config's `table_z` says). Default: the base frame's z = 0."""
+
+    z: float = 0.0
+    tilt_deg: float = 0.0
+    rise_towards_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        most = MAX_TABLE_OFFSET_M
+        require(abs(self.z) <= most, "z", f"must be within ±{most:g} m")
+        require(0 <= self.tilt_deg <= MAX_TABLE_TILT_DEG, "tilt_deg",
+                f"must be within 0..{MAX_TABLE_TILT_DEG:g}°")  # fmt: skip
+        require(abs(self.rise_towards_deg) <= 180, "rise_towards_deg", "must be within ±180°")
+
+    def T_base_world(self) -> np.ndarray | None:
+        """The simulator's world (the flat table, z up) in the base frame; None where they are
+        the same frame."""
+        if self.z == 0.0 and self.tilt_deg == 0.0:
+            return None
+        tilt, towards = math.radians(self.tilt_deg), math.radians(self.rise_towards_deg)
+        c, s = math.cos(towards), math.sin(towards)
+        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        # about y by -tilt: the table rises along +x, then turned towards `rise_towards_deg`
+        Ry = np.array([[math.cos(tilt), 0.0, -math.sin(tilt)], [0.0, 1.0, 0.0],
+                       [math.sin(tilt), 0.0, math.cos(tilt)]])  # fmt: skip
+        return transform(Rz @ Ry @ Rz.T, np.array([0.0, 0.0, self.z]))
+
+
 @register_world(SCENE, "sim_backend.sim_scene:SimScene.for_rig")
 @dataclass(frozen=True)
 class SceneConfig:
@@ -164,6 +206,8 @@ class SceneConfig:
     height: float = 0.02
     #: Further objects on the table, dynamic too (none by default).
     others: tuple[OtherObjectConfig, ...] = ()
+    #: Where the table lies in the base frame (default: flat, at z = 0).
+    table: SimTableConfig = field(default_factory=SimTableConfig)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "others", tuple(self.others))

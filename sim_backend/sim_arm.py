@@ -4,6 +4,7 @@ pybullet ships an xArm 6 URDF (no xArm 5); the tool is held pointing down (roll 
 as an xArm 5 must be, so only x, y, z and yaw are free. Each control step solves IK for the tip's
 next point on the straight line, sets the joints, and drags the pusher sphere to the tip given by
 forward kinematics: a target the arm cannot reach fails with the reach error, as a real arm would.
+Poses are in the base frame; the arm's base stands at the scene's `T_world_base` in the world.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import pybullet_data
 from hardware.errors import PusherError
 from hardware.interfaces import PusherDriver
 from hardware.registry import DeviceContext
-from hardware.types import ToolPose, require_pointing_down
+from hardware.types import ToolPose, matrix_rpy, require_pointing_down
 from sim_backend.bullet import p
 from sim_backend.config import SimPusherConfig
 from sim_backend.physics import PUSHER_MAX_FORCE
@@ -43,10 +44,13 @@ class SimArmPusher(PusherDriver):
         self._error_code: int | None = None
         self._pose = config.home.pose()
         c = scene.client
+        base = scene.world_from_base(np.eye(4))
         with scene.lock:
             self.arm = p.loadURDF(
-                f"{pybullet_data.getDataPath()}/{ARM_URDF}", useFixedBase=True, physicsClientId=c
-            )
+                f"{pybullet_data.getDataPath()}/{ARM_URDF}", base[:3, 3].tolist(),
+                p.getQuaternionFromEuler(matrix_rpy(base[:3, :3])), useFixedBase=True,
+                physicsClientId=c,
+            )  # fmt: skip
             self.joints = [
                 j
                 for j in range(p.getNumJoints(self.arm, physicsClientId=c))
@@ -107,7 +111,7 @@ class SimArmPusher(PusherDriver):
         T = np.eye(4)
         T[:3, :3] = rotation
         T[:3, 3] = np.array(state[4]) + rotation[:, 2] * self.config.tool_length
-        return ToolPose.from_matrix(T)
+        return ToolPose.from_matrix(self.scene.base_from_world(T))
 
     @property
     def error_code(self) -> int | None:
@@ -169,8 +173,15 @@ class SimArmPusher(PusherDriver):
     def _set_tip(self, pose: ToolPose, tolerance: float, drive: bool = True) -> None:
         """Solve IK for the tip at `pose`, set the joints and the pusher sphere's target."""
         c = self.scene.client
-        orientation = p.getQuaternionFromEuler([pose.roll, pose.pitch, pose.yaw])
-        flange = pose.position - pose.matrix()[:3, 2] * self.config.tool_length
+        if self.scene.T_world_base is None:
+            target = pose.position
+            orientation = p.getQuaternionFromEuler([pose.roll, pose.pitch, pose.yaw])
+            flange = pose.position - pose.matrix()[:3, 2] * self.config.tool_length
+        else:  # the pose in the world, where IK and the tip sphere are
+            T_world_tool = self.scene.world_from_base(pose.matrix())
+            target = T_world_tool[:3, 3]
+            orientation = p.getQuaternionFromEuler(matrix_rpy(T_world_tool[:3, :3]))
+            flange = target - T_world_tool[:3, 2] * self.config.tool_length
         with self.scene.lock:
             for _ in range(10):
                 q = p.calculateInverseKinematics(
@@ -181,7 +192,7 @@ class SimArmPusher(PusherDriver):
                 for joint, angle in zip(self.joints, q, strict=True):
                     p.resetJointState(self.arm, joint, angle, physicsClientId=c)
                 tip = self._fk_tip()
-                error = float(np.linalg.norm(tip - pose.position))
+                error = float(np.linalg.norm(tip - target))
                 if error < 1e-5:
                     break
             limits = zip(q, self._lower, self._upper, strict=True)

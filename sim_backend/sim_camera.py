@@ -160,7 +160,7 @@ class SimDepthCamera(DepthSource):
     def _render(self, frame_number: int, T_base_camera: np.ndarray, stamp: float) -> Frame:
         """The scene as it is, from `T_base_camera`, stamped `stamp` (the capture time)."""
         k, cfg = self.intrinsics, self.config
-        view = np.linalg.inv(T_base_camera @ GL_FROM_OPTICAL)
+        view = np.linalg.inv(self.scene.world_from_base(T_base_camera) @ GL_FROM_OPTICAL)
         with self.scene.lock:
             _, _, rgba, depth_buffer, _ = p.getCameraImage(
                 k.width,

@@ -1,7 +1,9 @@
 """The simulated rig's world: a table, the object, any further objects and an xArm-like arm in
 one pybullet client.
 
-The world frame is the robot's base frame with the table surface at z = 0. The push physics are
+The world frame is the table's, its surface at z = 0, and the robot's base frame too unless
+`scene.table` raises or tilts the table in the base frame (`T_world_base`: the arm and the
+camera are posed through it, the physics stays flat). The push physics are
 the dataset's (`PushWorld`): the object, its support spheres and the spherical pusher tip. The
 further objects (`scene.others`) are dynamic bodies of the same construction, which the object
 and the pusher push. The arm is kinematic (IK + reset joint states) and collides with nothing;
@@ -59,6 +61,10 @@ class SimScene:
         ]
         _refuse_overlaps(scene, shape, other_shapes)
         self.config = scene
+        T_base_world = scene.table.T_base_world()
+        #: The base frame in the world (None: the same frame), and its inverse.
+        self.T_world_base = None if T_base_world is None else np.linalg.inv(T_base_world)
+        self.T_base_world = T_base_world
         self.lock = threading.RLock()
         self.world = PushWorld(replace(settings, thickness=scene.height))
         self.client = self.world.client
@@ -102,6 +108,14 @@ class SimScene:
             self.world.floor, -1, rgbaColor=TABLE_RGBA, textureUniqueId=-1,
             physicsClientId=self.client,
         )  # fmt: skip
+
+    def world_from_base(self, T_base_x: np.ndarray) -> np.ndarray:
+        """A pose in the base frame as one in the world (`T_world_x`)."""
+        return T_base_x if self.T_world_base is None else self.T_world_base @ T_base_x
+
+    def base_from_world(self, T_world_x: np.ndarray) -> np.ndarray:
+        """A pose in the world as one in the base frame (`T_base_x`)."""
+        return T_world_x if self.T_base_world is None else self.T_base_world @ T_world_x
 
     @property
     def time_step(self) -> float:

@@ -9,6 +9,7 @@ import numpy as np
 from calibration.errors import ChoiceError, SeveralObjectsError
 from hardware.errors import InvalidInputError
 from hardware.look import still_frame
+from hardware.safety import SafePusher
 from hardware.types import PushCommand, ToolPose
 from pushbot.errors import PathBlockedError
 from pushbot.model.affordance import make_actions
@@ -163,6 +164,8 @@ class RigTable:
         frame = still_frame(self.rig.camera, pusher, camera.settle_s, camera.timeout_s).frame
         objects = perceive_objects(frame.depth, frame.intrinsics, frame.T_base_camera,
                                    self.perception, self.T_world_table, frame.colour)  # fmt: skip
+        if isinstance(pusher, SafePusher):  # the safety layer's floor follows the fitted plane
+            pusher.use_table_plane(objects.T_world_table, self.rig.config.pusher.tip_radius)
         try:
             result = self._pick(objects)
         except InvalidInputError:  # none to push here: the objects are shown all the same
@@ -226,11 +229,13 @@ class RigTable:
         direction = (end - start) / max(float(np.linalg.norm(end - start)), 1e-9)
         start = start - STANDOFF_M * direction
         # A tilted table is higher on one side: the heights count from its highest point under
-        # the push line (and under the object, for the approach).
-        line_z = max(float(start[2]), float(end[2]))
+        # the push line and the tip, as the safety layer's floor does (and under the object,
+        # for the approach).
         seen = self.last_perception  # the look that measured the heights
         normal = T[:3, 2]
         slope = float(np.hypot(normal[0], normal[1]) / max(abs(normal[2]), 1e-9))
+        tip = self.rig.config.pusher.tip_radius
+        line_z = max(float(start[2]), float(end[2])) + tip * slope
         object_z = float(base(seen.pose[:2])[2]) + float(np.hypot(*seen.extent_m)) / 2 * slope
         command = PushCommand(
             start=(float(start[0]), float(start[1])),

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from calibration.errors import ChoiceError
+from hardware.errors import TablePlaneError
 from hardware.config import RigConfig
 from pushbot.errors import ObjectUnfitError
 from pushbot.planning.rig_table import RigTable
@@ -52,8 +53,9 @@ def recorded_rig(
     """The connected rig's table, the session's recording and a progress bar of `total`
     `unit`, all closed whatever happens (a new directory refused for its object: removed)."""
     # a new directory whose object is refused at the first look (too flat or too tall for the
-    # pusher, one of several and none chosen, none at the point chosen) is removed again
-    with removed_if_new(out, (ObjectUnfitError, ChoiceError)):
+    # pusher, one of several and none chosen, none at the point chosen, a table plane off the
+    # config) is removed again
+    with removed_if_new(out, (ObjectUnfitError, ChoiceError, TablePlaneError)):
         rig, table = connected_table(config)
         recorder = Recorder(out / "recording.rrd", f"{kind}-{out.name}", rig.config.safety)
         progress = ProgressObserver(total, unit)

@@ -25,6 +25,7 @@ from hardware.errors import (
     InvalidInputError,
     PushbotError,
     SafetyError,
+    TablePlaneError,
 )
 from pushbot.errors import ObjectUnfitError, PathBlockedError, SessionFault
 from pushbot.planning.planner import DEFAULT_CONFIG, PlannerConfig
@@ -118,7 +119,7 @@ def _first_look(
         log.save_view("reference", reference)
     try:
         first = look(table)
-    except (ObjectUnfitError, ChoiceError) as exc:  # bad input, not a fault
+    except (ObjectUnfitError, ChoiceError, TablePlaneError) as exc:  # bad input, not a fault
         raise type(exc)(f"{exc}; nothing was pushed") from None
     except (DeviceError, InvalidInputError, SafetyError) as exc:
         try:
