@@ -75,3 +75,33 @@ def touches_edge(
         or (xy[:, 1] < y0 + margin).any()
         or (xy[:, 1] > y1 - margin).any()
     )
+
+
+def bridge_parts(mask: np.ndarray, width_cells: int = 3) -> np.ndarray:
+    """`mask` (uint8 0/1) with each part beyond the largest joined to the rest by a band
+    `width_cells` wide along the shortest line between them (one object's outline is one
+    polygon: the pieces of an object that depth saw apart are one body to push)."""
+    count, labels = cv2.connectedComponents(as_u8(mask > 0), connectivity=8)
+    if count <= 2:
+        return mask
+    out = (mask > 0).astype(np.uint8)
+    areas = np.bincount(labels.ravel(), minlength=count)
+    areas[0] = 0
+    body = labels == int(np.argmax(areas))
+    for part in np.argsort(-areas)[1:]:
+        if areas[part] == 0:
+            break
+        piece = labels == part
+        to_body = cv2.distanceTransform(as_u8(~body), cv2.DIST_L2, 5)
+        rows, cols = np.nonzero(piece)
+        nearest = int(np.argmin(to_body[rows, cols]))
+        start = (int(cols[nearest]), int(rows[nearest]))
+        to_piece = cv2.distanceTransform(as_u8(~piece), cv2.DIST_L2, 5)
+        body_rows, body_cols = np.nonzero(body)
+        closest = int(np.argmin(to_piece[body_rows, body_cols]))
+        end = (int(body_cols[closest]), int(body_rows[closest]))
+        band = np.zeros_like(out)
+        cv2.line(band, start, end, 1, thickness=width_cells)
+        out |= band
+        body = body | piece | (band > 0)
+    return out

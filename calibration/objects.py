@@ -31,6 +31,9 @@ class Perception:
     #: Its place among the frame's objects (0 = the largest), and the others (once chosen).
     index: int = 0
     others: list[Perception] = field(default_factory=list, repr=False)
+    #: For pieces joined into one object (`TableObjects.join`): each piece's centroid (x, y),
+    #: the one picked first first; empty otherwise.
+    parts_xy: list[np.ndarray] = field(default_factory=list, repr=False)
 
     def distance_to(self, xy: tuple[float, float]) -> float:
         """From the table point `xy` to the nearest cell of the top-down mask (0 inside; m)."""
@@ -39,6 +42,15 @@ class Perception:
                                self.mask_topdown.shape[0], self.centre)  # fmt: skip
         gaps = np.linalg.norm(cells - np.asarray(xy, dtype=float), axis=1)
         return max(0.0, float(gaps.min()) - self.metres_per_pixel / 2)
+
+    def inside_point(self) -> tuple[float, float]:
+        """A table point (x, y) on the top-down mask: its cell nearest the centroid (the
+        centroid of a U or an L may lie off the object)."""
+        rows, cols = np.nonzero(self.mask_topdown)
+        cells = pixel_to_world(np.stack([rows, cols], 1), self.metres_per_pixel,
+                               self.mask_topdown.shape[0], self.centre)  # fmt: skip
+        nearest = int(np.argmin(np.linalg.norm(cells - self.pose[:2], axis=1)))
+        return (float(cells[nearest, 0]), float(cells[nearest, 1]))
 
     def is_whole(self) -> bool:
         """Wholly in the camera's view and the workspace."""

@@ -17,7 +17,9 @@ import numpy as np
 from scipy import ndimage
 
 from calibration.choice import TableObjects
-from calibration.grid import cell_counts, clean, flat_cells, rasterise
+from calibration.grid import bridge_parts, cell_counts, clean, flat_cells, rasterise
+from calibration.grouping import group_pieces
+from calibration.joining import BRIDGE_CELLS, JOIN_MAX_GAP_M
 from calibration.objects import Perception
 from calibration.pointcloud import check_depth, dense_planes, percentile
 from calibration.pose import cells_pose
@@ -59,16 +61,26 @@ class PerceptionConfig:
     wall_step: float = 0.004
     wall_fraction: float = 0.8
     plane_distance: float = 0.004
-    #: Pieces smaller than `join_max_area` (m²) closer than this to a larger object are part of
-    #: it (thin handles break up in depth).
-    join_gap: float = 0.025
-    join_max_area: float = 6e-4
+    #: Pieces further apart than this are separate objects; nearer ones are one unless the
+    #: frame shows two (`calibration.grouping`).
+    join_gap: float = JOIN_MAX_GAP_M
     #: Colour: a pixel whose chroma is this many sigma from the table's is not table; colour
     #: adds such pixels up to `colour_grow_px` pixels from what depth found.
     colour_sigma: float = 16.0
     colour_grow_px: int = 2
-    #: Touching objects are split where depth steps by more than this between them.
+    #: Touching objects are split where depth steps by more than this between them (and both
+    #: rest on the table, and colour differs across the step where the frame has colour).
     split_step: float = 0.012
+    #: The pieces' seeds: pixels whose 3x3 neighbourhood's depth varies less than this.
+    core_step: float = 0.006
+    #: A piece rests on the table when this fraction of the ring around it shows the table.
+    rest_fraction: float = 0.25
+    #: Two sides of a step differ in colour beyond this chromaticity distance (x 100).
+    colour_split: float = 8.0
+    #: A touching piece at most this wide that meets the other end-on is its handle (m).
+    handle_width: float = 0.03
+    #: A piece smaller than this (m²) beside a larger object is a part of it (a cap, an edge).
+    min_object_area: float = 4e-4
     #: Blobs smaller than this are noise (m^2): 1 cm^2.
     min_area: float = 1e-4
     metres_per_pixel: float = METRES_PER_PIXEL
@@ -130,8 +142,11 @@ def perceive_objects(
     in_view = in_box | (near_box & ~np.isfinite(z))
     crop = colour[region] if colour is not None else None
     pixels = object_pixels(z, in_view, crop, model, config)
-    min_pixels = _image_min_pixels(depth[region], pixels, intrinsics, config.min_area)
-    crop_labels = split_instances(pixels, z, crop, config, min_pixels)
+    distance = _objects_distance(depth[region], pixels)
+    min_pixels = max(4, int(config.min_area * intrinsics.fx * intrinsics.fy / distance**2))
+    pieces = split_instances(pixels, z, crop, config, min_pixels)
+    gap_px = config.join_gap * intrinsics.fx / distance
+    crop_labels = group_pieces(pieces, z, crop, model, config, gap_px)
     cells = np.full(z.size, -1, np.int32)
     inside = np.flatnonzero(in_box)
     cells[inside] = flat_cells(x.ravel()[inside], y.ravel()[inside], config.size,
@@ -139,7 +154,6 @@ def perceive_objects(
     frame = _FramePoints(z.ravel(), cells, cell_counts(cells, config.size), region, config,
                          T_world_table)
     objects: list[Perception] = []
-    pixels_of: dict[int, np.ndarray] = {}  # each object's pixels (`frame.pixel_index`)
     r0, c0 = region[0].start, region[1].start
     for label, box in enumerate(ndimage.find_objects(crop_labels), start=1):
         if box is None:
@@ -154,10 +168,8 @@ def perceive_objects(
         if found is not None:
             found.stats["plane_inlier_fraction"] = inlier_fraction
             objects.append(found)
-            pixels_of[id(found)] = index
     if not objects:
         raise _nothing_there(config)
-    objects = _join_parts(objects, pixels_of, frame)
     objects.sort(key=lambda o: -o.area_m2)
     for index, found in enumerate(objects):
         found.index = index
@@ -225,13 +237,11 @@ def _first_look(
     return (rows, cols), model
 
 
-def _image_min_pixels(depth: np.ndarray, pixels: np.ndarray, intrinsics: Intrinsics,
-                      area: float) -> int:
-    """About how many image pixels `area` (m²) covers at the objects' distance."""
+def _objects_distance(depth: np.ndarray, pixels: np.ndarray) -> float:
+    """The objects' median distance from the camera (m; 1 m if no pixel has depth)."""
     returns = depth[pixels]
     returns = returns[np.isfinite(returns) & (returns > 0)]  # no-return pixels are kept too
-    distance = percentile(returns, 50) if len(returns) else 1.0
-    return max(4, int(area / (distance / intrinsics.fx) / (distance / intrinsics.fy)))
+    return percentile(returns, 50) if len(returns) else 1.0
 
 
 @dataclass(frozen=True)
@@ -274,6 +284,7 @@ def _one_object(index: np.ndarray, mask_image: np.ndarray, frame: _FramePoints
                     config.metres_per_pixel)
     if cleaned is None:
         return None
+    cleaned = bridge_parts(cleaned, BRIDGE_CELLS)  # pieces joined as one: one outline
     mask = np.zeros((config.size, config.size), np.uint8)
     mask[box] = cleaned
     rows, cols = np.nonzero(cleaned)
@@ -294,41 +305,3 @@ def _one_object(index: np.ndarray, mask_image: np.ndarray, frame: _FramePoints
         stats={"object_points": int(len(index))},
         workspace=config.workspace,
     )
-
-
-def _join_parts(
-    objects: list[Perception], pixels_of: dict[int, np.ndarray], frame: _FramePoints
-) -> list[Perception]:
-    """Join the pieces that lie within `join_gap` of a larger object (a handle that depth broke
-    off), largest first; the rest are objects of their own. `pixels_of`: each object's pixels
-    by `id`."""
-    config = frame.config
-    gap_px = config.join_gap / config.metres_per_pixel
-    objects = sorted(objects, key=lambda o: -o.area_m2)
-    kept: list[Perception] = []
-    for piece in objects:
-        host = None
-        small = piece.area_m2 < config.join_max_area  # else an object of its own
-        for position, big in enumerate(kept if small else []):
-            if big.area_m2 > piece.area_m2 and _gap_px(big, piece) <= gap_px:
-                host = position
-                break
-        if host is None:
-            kept.append(piece)
-            continue
-        index = np.concatenate([pixels_of[id(kept[host])], pixels_of[id(piece)]])
-        whole = _one_object(index, kept[host].mask_image | piece.mask_image, frame)
-        if whole is not None:
-            whole.stats = {**kept[host].stats, **whole.stats}
-            pixels_of[id(whole)] = index
-            kept[host] = whole
-    return kept
-
-
-def _gap_px(big: Perception, piece: Perception) -> float:
-    """The distance (top-down cells) from `piece` to `big`, in the box around both (where the
-    distance transform is the same as on the whole grid, and a tenth of the work)."""
-    x, y, w, h = cv2.boundingRect(big.mask_topdown | piece.mask_topdown)
-    box = (slice(y, y + h), slice(x, x + w))
-    distance = cv2.distanceTransform(1 - big.mask_topdown[box], cv2.DIST_L2, 5)
-    return float(distance[piece.mask_topdown[box] > 0].min())

@@ -40,6 +40,9 @@ class SegmentationParams(Protocol):
     colour_grow_px: int
     #: Touching objects are split where depth steps by more than this between them.
     split_step: float
+    #: The split's seeds are the pixels whose 3x3 neighbourhood's depth varies less than this
+    #: (tops, not the ramps of side walls between them).
+    core_step: float
 
 
 #: A blob counts only with this many depth-found pixels in it (colour alone is a stain).
@@ -215,7 +218,7 @@ def split_instances(
     z = np.where(np.isfinite(heights) & mask, heights, 0).astype(np.float32, copy=False)
     low = np.where(mask, z, np.inf).astype(np.float32, copy=False)
     step = cv2.dilate(z, SQUARE3) - cv2.erode(low, SQUARE3)
-    cores = mask & (step < params.split_step)
+    cores = mask & (step < params.core_step)
     cores = cv2.erode(as_u8(cores), SQUARE3)
     count, core_labels = cv2.connectedComponents(cores, connectivity=4)  # stats: 2x slower
     big = np.bincount(core_labels.ravel(), minlength=count) >= min_pixels

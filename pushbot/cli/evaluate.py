@@ -58,14 +58,23 @@ def register(groups: Subparsers) -> None:
         "calibration of them, and image-space masks of the 10 real overhead RGB-D frames "
         "against the source's masks (IoU): tuned on tabletop_depth, scored on "
         "clutter_primesense (never tuned on), with colour and depth only, and leave-one-out "
-        "over all 10; the sets ship in tests/data/real.",
-        epilog="examples:\n  pushbot evaluate perception --figure docs/perception-masks.png\n"
+        "over all 10; the sets ship in tests/data/real. Instances: is each object found as one? "
+        "On 210 simulated RGB-D scenes with exact instance labels (thin, notched, multi-height, "
+        "two-colour, depth-broken and touching objects; tuned on seeds 0-59, scored on "
+        "1000-1149) and on the real single-object frames (one object each).",
+        epilog="examples:\n  pushbot evaluate perception --figure docs/perception-masks.png "
+        "--instances-figure docs/perception-instances.png\n"
         "  pushbot evaluate perception --json",
     )
     perception.add_argument(
         "--data", type=Path, help="the real recordings (default: tests/data/real)"
     )
     perception.add_argument("--json", action="store_true")
+    perception.add_argument("--no-scenes", action="store_true",
+                            help="leave out the simulated instance set (about 1 minute)")
+    perception.add_argument("--instances-figure", type=output_file, metavar="PNG",
+                            help="also draw held-out simulated scenes where an object was not "
+                            "found whole (white: the true objects, colours: those found)")
     perception.add_argument("--figure", type=output_file, metavar="PNG",
                             help="also draw every frame's masks against the source's (white: "
                             "both, magenta: ours only, green: theirs only)")  # fmt: skip
@@ -154,11 +163,15 @@ def _prediction(args: argparse.Namespace) -> int:
 def _perception(args: argparse.Namespace) -> int:
     from pushbot.eval.perception import DEFAULT_DATA, evaluate_perception
 
-    result = evaluate_perception(args.data or DEFAULT_DATA)
+    result = evaluate_perception(args.data or DEFAULT_DATA, not args.no_scenes)
     if args.figure:
         from pushbot.eval.perception import mask_figure
 
         mask_figure(args.data or DEFAULT_DATA, args.figure)
+    if args.instances_figure and "sim_held_out" in result["instances"]:
+        from pushbot.eval.instances import instance_figure
+
+        instance_figure(args.instances_figure, result["instances"]["sim_held_out"]["not_whole"])
     if args.json:
         print(strict_json(result))
         return 0
@@ -181,7 +194,31 @@ def _perception(args: argparse.Namespace) -> int:
     loo = masks["leave_one_out"]
     print(f"  leave-one-out over all {len(loo['frames'])} frames (colour parameters chosen on "
           f"the other 9): mean {loo['mean_iou']:.3f}, min {loo['min_iou']:.3f}")
+    _print_instances(result["instances"])
     return 0
+
+
+def _print_instances(instances: dict) -> None:
+    targets = instances["targets"]
+    print(f"instances (found whole: IoU >= {instances['whole_iou']} with one object found). "
+          f"{instances['protocol']}")  # fmt: skip
+    for split in ("sim_tuned_on", "sim_held_out"):
+        if split not in instances:
+            continue
+        r = instances[split]
+        kinds = ", ".join(f"{k} {v['found_whole']}/{v['objects']}" for k, v in r["by_kind"].items())
+        aim = f" (target >= {targets['sim_found_whole']:.0%})" if split == "sim_held_out" else ""
+        print(f"  simulated, {split[4:].replace('_', ' ')} ({r['scenes']} scenes): "
+              f"{r['objects_found']} found for {r['objects_true']} objects, "
+              f"{r['found_whole_fraction']:.1%} whole{aim}, {r['over_split']} over-split, "
+              f"{r['under_split']} under-split; {kinds}")
+    real = instances["real_single"]
+    frames = ", ".join(f"{f['frame']}: {f['objects']} obj, IoU {f['iou']:.3f}"
+                       for f in real["frames"])  # fmt: skip
+    print(f"  real single-object frames: {real['found_as_one']}/{len(real['frames'])} found as "
+          f"one, chosen object's IoU mean {real['mean_iou']:.3f}, min {real['min_iou']:.3f} "
+          f"(target every one as one, mean >= {targets['real_single_mean_iou']}, min >= "
+          f"{targets['real_single_min_iou']}); {frames}")
 
 
 def _planning(args: argparse.Namespace) -> int:

@@ -25,7 +25,7 @@ def register(groups: Subparsers) -> None:
         "overlay.png.",
         epilog="example:\n  pushbot perceive --depth frame.npy --color frame.png --K 525 525 "
         "319.5 239.5 --camera-pose camera.tf --workspace 0.24 0.62 -0.3 0.3 --pick 0.4,0.05 "
-        "--out out/",
+        "--out out/\n  (pieces of one object joined: --pick 0.4,0.05 --pick 0.43,0.02)",
     )
     perceive.add_argument("--depth", type=Path, required=True, help="(H, W) float metres, .npy")
     perceive.add_argument("--color", type=Path,
@@ -46,8 +46,10 @@ def register(groups: Subparsers) -> None:
     perceive.add_argument("--previous", type=Path,
                           help="the previous frame's --out directory (continuous θ)")  # fmt: skip
     choice = perceive.add_mutually_exclusive_group()
-    choice.add_argument("--pick", type=table_point, metavar="X,Y",
-                        help="push the object at this table-frame point (m)")  # fmt: skip
+    choice.add_argument("--pick", type=table_point, metavar="X,Y", action="append",
+                        help="push the object at this table-frame point (m); given again, the "
+                        "pieces at the further points are joined to it (one object that "
+                        "perception saw in pieces)")  # fmt: skip
     choice.add_argument("--largest", action="store_true",
                         help="push the largest object wholly in view")  # fmt: skip
     perceive.add_argument("--out", type=Path, required=True, help="directory to write into")

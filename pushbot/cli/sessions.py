@@ -31,6 +31,8 @@ def register(groups: Subparsers) -> None:
         "and repeating none. Exit code 3: a device fault stopped it.",
         epilog="examples:\n  pushbot collect-priors --config configs/sim.yaml --out runs/session1\n"
         "  pushbot collect-priors --config lab.yaml --out runs/session2 --pick 0.42,0.05\n"
+        "  pushbot collect-priors --config lab.yaml --out runs/session3 --pick 0.42,0.05 "
+        "--pick 0.45,0.08   (the piece at the second point is part of the same object)\n"
         "  pushbot collect-priors --config configs/sim.yaml --out runs/session1 --resume",
     )
     collect.add_argument("--config", type=Path, required=True, help="rig YAML (configs/*.yaml)")
@@ -39,9 +41,10 @@ def register(groups: Subparsers) -> None:
     collect.add_argument("--resume", action="store_true", help="continue the session in --out")
     collect.add_argument("--seed", type=int, default=0, help="for the pushes' points and angles")
     collect.add_argument("--nominal-mount", action="store_true", help=NOMINAL_MOUNT_HELP)
-    collect.add_argument("--pick", type=table_point, metavar="X,Y",
+    collect.add_argument("--pick", type=table_point, metavar="X,Y", action="append",
                          help="with several objects on the table: push the one at this "
-                         "table-frame point, m (a trial then tracks the same object)")  # fmt: skip
+                         "table-frame point, m (a trial then tracks the same object); given "
+                         "again, the pieces at the further points are joined to it")  # fmt: skip
     collect.set_defaults(run=_collect, advice=lambda a: _advice(a.out, a.resume))
 
     trial = groups.add_parser(

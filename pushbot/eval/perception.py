@@ -10,25 +10,27 @@ from __future__ import annotations
 
 import glob
 import itertools
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from calibration.board import Board
-from calibration.files import load_pose
 from calibration.intrinsics import calibrate_intrinsics
 from calibration.perception import PerceptionConfig, perceive_objects
-from hardware.types import Intrinsics
+from pushbot.eval.real_frames import (  # noqa: F401 (the names the callers use)
+    DEFAULT_DATA,
+    TABLETOP_K,
+    TABLETOP_WORKSPACE,
+    RealFrame,
+    load_frames,
+)
 from sim_backend.errors import DatasetError
 
-DEFAULT_DATA = Path(__file__).resolve().parents[2] / "tests" / "data" / "real"
 #: tests/data/real/chessboard_9x6/SOURCE.md: OpenCV 5.1 on all 25 images.
 CHESSBOARD_REFERENCE = {"fx": 519.40, "fy": 519.64, "cx": 315.68, "cy": 249.73, "rms_px": 0.149}
 #: The table without the two robot arms in view (table frame, m).
-TABLETOP_WORKSPACE = (0.24, 0.62, -0.3, 0.3)
-TABLETOP_K = Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)  # primesense.intr
 
 
 def evaluate_intrinsics(directory: Path) -> dict:
@@ -61,36 +63,6 @@ TUNE_SET, SCORE_SET = "tabletop_depth", "clutter_primesense"
 #: Leave-one-out: for each frame, the colour parameters best on the other 9 frames score it.
 LOO_GRID = {"colour_sigma": (8.0, 12.0, 16.0, 24.0), "colour_grow_px": (1, 2, 4)}
 MASK_TARGETS = {"mean_iou": 0.88, "min_iou": 0.75}
-
-
-@dataclass(frozen=True)
-class RealFrame:
-    """One real frame with the source's mask (of every object together)."""
-
-    set_name: str
-    index: int
-    depth: np.ndarray
-    colour: np.ndarray
-    reference: np.ndarray
-    T_world_camera: np.ndarray
-
-
-def load_frames(directory: Path) -> list[RealFrame]:
-    """The frames `depth_N.npy`, `color_N.png` and `segmask_N.png` of one real set."""
-    T = load_pose(directory / "primesense.tf")
-    frames = []
-    for depth_path in sorted(directory.glob("depth_*.npy")):
-        index = depth_path.stem.split("_")[1]
-        reference = cv2.imread(str(directory / f"segmask_{index}.png"), cv2.IMREAD_GRAYSCALE)
-        colour = cv2.imread(str(directory / f"color_{index}.png"), cv2.IMREAD_COLOR)
-        if reference is None or colour is None:
-            raise DatasetError(f"{directory}: segmask_{index}.png or color_{index}.png is missing")
-        colour = cv2.cvtColor(colour, cv2.COLOR_BGR2RGB)
-        frames.append(RealFrame(directory.name, int(index), np.load(depth_path), colour,
-                                reference > 0, T))  # fmt: skip
-    if not frames:
-        raise DatasetError(f"{directory}: no depth_*.npy frames")
-    return frames
 
 
 def frame_iou(frame: RealFrame, config: PerceptionConfig, use_colour: bool = True) -> dict:
@@ -158,12 +130,17 @@ PROTOCOL = (
 )
 
 
-def evaluate_perception(data: Path = DEFAULT_DATA) -> dict:
+def evaluate_perception(data: Path = DEFAULT_DATA, scenes: bool = True) -> dict:
+    """Intrinsics, masks, and instances (with the simulated instance set unless not
+    `scenes`)."""
+    from pushbot.eval.instances import evaluate_instances
+
     if not data.is_dir():
         raise DatasetError(f"{data}: no such directory of real recordings")
     return {
         "intrinsics": evaluate_intrinsics(data / "chessboard_9x6"),
         "masks": evaluate_masks(data),
+        "instances": evaluate_instances(data, scenes),
         "targets": {"intrinsics_error_percent": 0.5, "rms_px": 0.3, **MASK_TARGETS},
     }
 

@@ -61,8 +61,13 @@ class RigTable:
         self.frame: str | None = None
         self.last_frame: Any = None  # the Frame and Perception of the latest look
         self.last_perception: Any = None
-        #: The table point (x, y) of the object the operator chose, until it is found.
+        #: The table point (x, y) of the object the operator chose, until it is found, and the
+        #: points of the pieces to join to it.
         self.chosen_xy: np.ndarray | None = None
+        self.join_xy: list[np.ndarray] = []
+        #: For an object joined from pieces: each piece's centroid at the latest look (the
+        #: pieces are joined again at every look).
+        self.parts_xy: list[np.ndarray] = []
         #: Every object the latest look saw (a `TableObjects`, the pushed one among them) and
         #: its frame.
         self.candidates: Any = None
@@ -70,15 +75,36 @@ class RigTable:
         self.last_xy = np.array(rig.pusher.home_pose.position[:2]) + self.mount[:2, 3]
         self._tracked_xy = self.last_xy.copy()  # where the pushed object was last seen
 
-    def choose(self, xy: np.ndarray) -> None:
-        """Push the object at table point `xy` from the next look on (a new object: its θ is
-        tracked afresh)."""
+    def choose(self, xy: np.ndarray, join: list[np.ndarray] | tuple = ()) -> None:
+        """Push the object at table point `xy` from the next look on, with the pieces at the
+        points `join` joined to it (a new object: its θ is tracked afresh)."""
         from calibration.tracking import RotationTracker
 
         self.chosen_xy = np.asarray(xy, dtype=float)[:2].copy()
+        self.join_xy = [np.asarray(p, dtype=float)[:2].copy() for p in join]
+        self.parts_xy = []
         self.tracker = RotationTracker()
         self.frame = None  # no session's θ frame any more: a session restores its own
         self.last_xy = self.chosen_xy.copy()
+
+    def join_at(self, xy: np.ndarray) -> Any:
+        """Join the piece at table point `xy`, as the latest look saw it, to the object being
+        pushed (perception saw it in pieces); from the next look on the joined object is the
+        one tracked, pushed and recorded (its θ tracked afresh). Refused (`ChoiceError`, one
+        line) with no object chosen yet, a point off the workspace or on no object, a piece
+        already part of it, or one further than 3 cm from it (another object)."""
+        from calibration.errors import ChoiceError
+
+        seen, chosen = self.candidates, self.last_perception
+        if seen is None or chosen is None or seen.chosen is not chosen:
+            raise ChoiceError("choose the object first (click it), then shift-click the pieces "
+                              "to join to it")  # fmt: skip
+        whole = seen.join([chosen.inside_point(), (float(xy[0]), float(xy[1]))])
+        seen.chosen = whole
+        whole.others = [o for o in seen.objects if o is not whole]
+        parts = [np.asarray(p, dtype=float) for p in whole.parts_xy]
+        self.choose(parts[0], join=parts[1:])
+        return whole
 
     @property
     def others(self) -> list[Any]:
@@ -171,7 +197,8 @@ class RigTable:
         except InvalidInputError:  # none to push here: the objects are shown all the same
             self.candidates_frame, self.candidates = frame, objects
             raise
-        self.chosen_xy = None  # found: from now on it is tracked
+        self.chosen_xy, self.join_xy = None, []  # found: from now on it is tracked
+        self.parts_xy = list(result.parts_xy)
         self.T_world_table = result.T_world_table
         self.last_frame, self.last_perception = frame, result
         self.candidates_frame, self.candidates = frame, objects  # the frame first: a watcher
@@ -197,16 +224,38 @@ class RigTable:
             try:
                 # alone in view it may have slid further than among others
                 near = SEARCH_RADIUS_M if len(objects.objects) == 1 else TRACK_TOLERANCE_M
+                if self.parts_xy:
+                    return self._rejoin(objects, near)
                 return objects.choose(tuple(self._tracked_xy), tolerance=near)
             except ChoiceError as exc:  # not in this view: the search goes on
                 raise InvalidInputError(str(exc)) from None
         if self.chosen_xy is not None:
-            return objects.choose(tuple(self.chosen_xy))
+            return objects.choose(tuple(self.chosen_xy), join=[tuple(p) for p in self.join_xy])
         try:
             return objects.choose()
         except SeveralObjectsError as exc:
             advice = "choose the one to push (click it in the UI, or --pick X,Y)"
             raise exc.advised(advice) from None
+
+    def _rejoin(self, objects: Any, near: float) -> Any:
+        """The tracked object that was joined from pieces, joined again: the piece nearest
+        where its first piece was (within `near`), and the pieces where the others were,
+        moved as that one moved (each within `PICK_TOLERANCE_M`; one not seen is left out, and
+        pieces that perception now sees as one are one)."""
+        from calibration.choice import PICK_TOLERANCE_M
+
+        first = objects.at(tuple(self.parts_xy[0]), near)
+        moved = first.pose[:2] - self.parts_xy[0]
+        pieces = [first]
+        for xy in self.parts_xy[1:]:
+            target = tuple(xy + moved)
+            distances = [o.distance_to(target) for o in objects.objects]
+            best = int(np.argmin(distances))
+            piece = objects.objects[best]
+            if distances[best] <= PICK_TOLERANCE_M and all(piece is not p for p in pieces):
+                pieces.append(piece)
+        points = [tuple(p.pose[:2]) for p in pieces]
+        return objects.choose(points[0], tolerance=near, join=points[1:])
 
     def push(self, contact: np.ndarray, normal: np.ndarray, angle: float, length: float) -> None:
         """One push, at the heights of the latest look's object."""

@@ -31,13 +31,14 @@ def perceive_files(
     workspace_box: Sequence[float] | None = None,
     min_height: float = 0.0025,
     previous: Path | None = None,
-    pick: Sequence[float] | None = None,
+    pick: Sequence[Sequence[float]] | None = None,
     largest: bool = False,
 ) -> tuple[dict[str, Any], float]:
-    """Perceive every object in one frame, choose one (the only one, the one at `pick`, or the
-    `largest`) and write into `out`: the chosen object's mask_topdown.png, mask_image.png and
-    object.json; every object's pose and outline in objects.json and their masks as label
-    images (objects_topdown.png, objects_image.png: pixel value = the object's number); and
+    """Perceive every object in one frame, choose one (the only one, the one at `pick`'s first
+    point, with the pieces at its further points joined to it, or the `largest`) and write
+    into `out`: the chosen object's mask_topdown.png, mask_image.png and object.json; every
+    object's pose and outline in objects.json and their masks as label images
+    (objects_topdown.png, objects_image.png: pixel value = the object's number); and
     overlay.png with a colour image, which is also used to find the objects. The summary and
     the chosen object's area (m²). Intrinsics come from a calibration file or from `K`."""
     with removed_if_new(out):  # a refused frame leaves no new --out behind
@@ -48,7 +49,8 @@ def perceive_files(
 def _perceive(
     depth_path: Path, camera_pose: Path, out: Path, intrinsics_path: Path | None,
     K: Sequence[float] | None, color_path: Path | None, workspace_box: Sequence[float] | None,
-    min_height: float, previous: Path | None, pick: Sequence[float] | None, largest: bool,
+    min_height: float, previous: Path | None, pick: Sequence[Sequence[float]] | None,
+    largest: bool,
 ) -> tuple[dict[str, Any], float]:  # fmt: skip
     import cv2
 
@@ -91,7 +93,8 @@ def _perceive(
     config = PerceptionConfig(workspace=workspace, min_height=min_height)
     rgb = cv2.cvtColor(colour, cv2.COLOR_BGR2RGB) if colour is not None else None
     table = perceive_objects(depth, intrinsics, T_world_camera, config, colour=rgb)
-    result = table.choose(tuple(pick) if pick is not None else None, largest)
+    points = [(float(x), float(y)) for x, y in pick] if pick else []
+    result = table.choose(points[0] if points else None, largest, join=points[1:])
     if previous is not None:
         tracker = RotationTracker()
         previous_mask, previous_theta = _load_previous(previous)

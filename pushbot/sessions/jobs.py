@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 
 from calibration.errors import ChoiceError
-from hardware.errors import TablePlaneError
 from hardware.config import RigConfig
+from hardware.errors import TablePlaneError
 from pushbot.errors import ObjectUnfitError
 from pushbot.planning.rig_table import RigTable
 from pushbot.rig.build import build_rig, camera_mount, load_rig_config
@@ -69,10 +69,11 @@ def recorded_rig(
 
 def collect_priors_job(
     config: Path, out: Path, pushes: int, resume: bool = False, seed: int = 0,
-    nominal_mount: bool = False, pick: tuple[float, float] | None = None,
+    nominal_mount: bool = False, pick: list[tuple[float, float]] | None = None,
 ) -> tuple[SessionLog, Path]:  # fmt: skip
-    """A recorded prior-push session in `out` (resumed with `resume`) on the object at table
-    point `pick` (needed when several are on the table); its log and recording."""
+    """A recorded prior-push session in `out` (resumed with `resume`) on the object at the
+    table point `pick[0]` (needed when several are on the table), with the pieces at its
+    further points joined to it; its log and recording."""
     rig_config = load_rig_config(config)
     meta = session_meta(rig_config, nominal_mount)
     prepare_session(out, "priors", resume)  # refuse before the rig moves
@@ -85,8 +86,9 @@ def collect_priors_job(
             if log.records:
                 progress.start(len(log.pushes(PRIOR)[0]), int(log.meta["pushes"]))
 
-        if pick is not None:
-            table.choose(np.asarray(pick, dtype=float))
+        if pick:
+            points = [np.asarray(p, dtype=float) for p in pick]
+            table.choose(points[0], join=points[1:])
         log = collect_priors_session(table, out, pushes, resume, seed, [recorder, progress],
                                      meta, before=resumed)  # fmt: skip
     return log, recorder.path

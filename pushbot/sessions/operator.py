@@ -313,6 +313,21 @@ class Operator:
 
         return self._submit(OperatorState.LOOKING, work)
 
+    def join_object(self, xy: np.ndarray) -> bool:
+        """Join the piece at table point `xy` to the object being pushed (perception saw it
+        in pieces) and look at it; refused while a job runs, and in the log (one line) when
+        there is nothing to join to or the piece is another object."""
+        point = np.asarray(xy, dtype=float)
+
+        def work() -> None:
+            whole = self.table.join_at(point)
+            self.say(f"piece at ({point[0]:.3f}, {point[1]:.3f}) joined: the object is "
+                     f"{len(whole.parts_xy)} pieces, {whole.area_m2 * 1e4:.0f} cm²; looking at "
+                     "it")  # fmt: skip
+            self.observer.on_look(0, look(self.table))
+
+        return self._submit(OperatorState.LOOKING, work)
+
     def set_target(self, xy: np.ndarray) -> bool:
         """A new target (table frame), refused outside the workspace; a trial under way takes
         it between pushes (and records it)."""

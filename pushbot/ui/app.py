@@ -36,7 +36,7 @@ class WebUI(Observer):
         self.scene = Scene(server, operator.rig.config.safety)
         self.panel = Panel(server, operator, self.gate)
         self.camera = CameraView(server, order=2.5)  # below the status, above the session
-        self.scene.on_pick(self._set_target, self._clicked)
+        self.scene.on_pick(self._set_target, self._clicked, self._join_clicked)
         self._candidates: Any = None  # the table's objects last drawn
         uncertainty = self.panel.uncertainty
         uncertainty.on_update(lambda _: self.scene.show_uncertainty(bool(uncertainty.value)))
@@ -62,6 +62,15 @@ class WebUI(Observer):
                 operator.choose_object(xy)  # refused in the log while a job runs
             return
         self._set_target(client_id, xy)
+
+    def _join_clicked(self, client_id: int | None, xy: np.ndarray) -> None:
+        """A Shift-click (or Ctrl-click) on a piece joins it to the object being pushed (one
+        object that perception saw in pieces); elsewhere it is a plain click."""
+        if not self.operator.object_at(xy):
+            self._clicked(client_id, xy)
+            return
+        if self.panel.permits(client_id, "join a piece to the object"):
+            self.operator.join_object(xy)  # refused in the log while a job runs
 
     def _show_candidates(self) -> None:
         """The objects of the latest look other than the pushed one (all of them when none

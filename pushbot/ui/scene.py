@@ -104,10 +104,13 @@ class Scene:
         self,
         pick: Callable[[int, np.ndarray], None],
         click: Callable[[int, np.ndarray], None] | None = None,
+        join: Callable[[int, np.ndarray], None] | None = None,
     ) -> None:
-        """Call `pick(client_id, xy)` when a tab drops the target, and `click(client_id, xy)`
-        (default: `pick`) when it clicks the table."""
+        """Call `pick(client_id, xy)` when a tab drops the target, `click(client_id, xy)`
+        (default: `pick`) when it clicks the table, and `join(client_id, xy)` (default:
+        `click`) when it clicks with Shift (or Ctrl / Cmd) held."""
         clicked = click or pick
+        joined = join or clicked
 
         @self.target.on_update
         def _(event: viser.TransformControlsEvent) -> None:
@@ -115,13 +118,21 @@ class Scene:
                 x, y, _ = event.target.position
                 pick(event.client_id, np.array([x, y]))
 
-        @self._scene.on_click()
-        def _(event: viser.SceneClickEvent) -> None:
+        def table_point(event: viser.SceneClickEvent) -> np.ndarray | None:
             o, d = np.asarray(event.ray_origin), np.asarray(event.ray_direction)
             if abs(d[2]) < 1e-9:
-                return
+                return None
             hit = o + d * ((self.table_z - o[2]) / d[2])  # where the ray meets the table
-            clicked(event.client_id, hit[:2])
+            return hit[:2]
+
+        # viser calls each callback only for the modifiers it was registered with
+        for modifier, call in ((None, clicked), ("shift", joined), ("cmd/ctrl", joined)):
+
+            @self._scene.on_click(modifier=modifier)
+            def _(event: viser.SceneClickEvent, call: Callable = call) -> None:
+                xy = table_point(event)
+                if xy is not None:
+                    call(event.client_id, xy)
 
     def show_others(self, rings: list[np.ndarray]) -> None:
         """The other objects' outlines ((N+1, 3) closed rings); none hides them."""
