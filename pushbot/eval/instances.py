@@ -168,9 +168,11 @@ def score_real_single(data: Path, config: PerceptionConfig, use_colour: bool = T
 INSTANCE_PROTOCOL = (
     "Grouping's thresholds (the colour split, the handle width, the seeds' depth step) were "
     f"chosen on the simulated scenes of seeds {TUNE_SEEDS.start}-{TUNE_SEEDS.stop - 1}; the "
-    f"scenes of seeds {SCORE_SEEDS.start}-{SCORE_SEEDS.stop - 1} were scored once, after. The "
-    "real single-object frames (tabletop_depth) were looked at while designing the cues (they "
-    "were the mask parameters' tuning set before): they are not held out."
+    f"scenes of seeds {SCORE_SEEDS.start}-{SCORE_SEEDS.stop - 1} chose nothing, but were "
+    "scored three times as the design went on (92.7%, 91.1%, then 91.3% found whole), and one "
+    "remedy found by looking at their failures was tried and dropped. The real single-object "
+    "frames (tabletop_depth) were looked at while designing the cues (they were the mask "
+    "parameters' tuning set before): they are not held out."
 )
 
 
