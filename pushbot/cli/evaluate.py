@@ -31,10 +31,20 @@ def register(groups: Subparsers) -> None:
         "the dataset's mean |translation| and |rotation|, and the fraction of errors within "
         "1 and 2 predicted std. Without --checkpoints, the shipped checkpoint. Shapes from "
         "--polygon files count as test shapes.",
-        epilog="example:\n  pushbot evaluate prediction --data data/simpush --models "
-        "knn,prior_mean --split test --json report.json --markdown report.md",
+        epilog="examples:\n  pushbot evaluate prediction --data data/simpush --models "
+        "knn,prior_mean --split test --json report.json --markdown report.md\n"
+        "  pushbot evaluate prediction --sessions runs/session1 runs/session2 --draws 5 "
+        "--markdown sessions.md   (a rig's recorded pushes, the paper's §5.4)",
     )
-    pred.add_argument("--data", type=Path, required=True)
+    source = pred.add_mutually_exclusive_group(required=True)
+    source.add_argument("--data", type=Path, help="a SimPush dataset directory")
+    source.add_argument("--sessions", type=Path, nargs="+", metavar="DIR",
+                        help="recorded sessions (collect-priors, trial), one object each: per "
+                        "session --draws draws of 12 pushes as priors, the rest as tests, every "
+                        "model (physics, hybrid, anp, knn, prior_mean) on the same draws; with "
+                        "the simulator's truth, also the error against it and perception's")
+    pred.add_argument("--draws", type=int, default=5,
+                      help="with --sessions: draws of the priors per session")  # fmt: skip
     pred.add_argument("--checkpoints", type=Path, nargs="+", help="checkpoint files")
     pred.add_argument("--models", default="knn,prior_mean",
                       help=f"reference models, comma-separated ({', '.join(REFERENCE_NAMES)}); "
@@ -142,6 +152,9 @@ def register(groups: Subparsers) -> None:
 def _prediction(args: argparse.Namespace) -> int:
     from pushbot.eval.prediction import evaluate_prediction, markdown_table
 
+    if args.sessions:
+        return _session_prediction(args)
+
     refs = [] if args.models.strip() == "none" else [m for m in args.models.split(",") if m]
     check_positive(args.tuples_per_config, "--tuples-per-config")
     if args.part == "validation" and args.split != "train":
@@ -151,6 +164,26 @@ def _prediction(args: argparse.Namespace) -> int:
         args.data, args.checkpoints or [None], refs, args.split, args.tuples_per_config,
         args.seed, progress=not args.no_progress, part=args.part,
     )  # fmt: skip
+    table = markdown_table(report)
+    if args.json:
+        write_report(args.json, strict_json(report) + "\n")
+    if args.markdown:
+        write_report(args.markdown, table)
+    print(table, end="")
+    return 0
+
+
+def _session_prediction(args: argparse.Namespace) -> int:
+    from pushbot.eval.session_prediction import evaluate_sessions, markdown_table
+    from pushbot_base.progress import progress_bar
+
+    check_positive(args.draws, "--draws")
+    bar = progress_bar(total=len(args.sessions) * args.draws, desc="session draws",
+                       enabled=not args.no_progress)  # fmt: skip
+    try:
+        report = evaluate_sessions(args.sessions, args.draws, args.seed, bar=bar)
+    finally:
+        bar.close()
     table = markdown_table(report)
     if args.json:
         write_report(args.json, strict_json(report) + "\n")

@@ -1,0 +1,336 @@
+"""`pushbot evaluate prediction --sessions DIR...`: the paper's real-robot protocol (§5.4,
+Tables 5 and 6) on a rig's recorded sessions: per session (one object), several draws of 12
+pushes as priors and the rest as tests, every model on the same draws.
+
+A push's outcome is its measured pose change (perception's poses: the mask centroid and the
+tracked θ), expressed in the object's frame before the push. Where the session holds the
+simulator's true poses, the error against the truth and perception's own error per push are
+reported too: what the camera costs is a number.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hardware.errors import InvalidInputError
+from pushbot.planning.trial import express_priors
+
+PRIORS = 12
+DRAWS = 5
+#: The models compared, in the report's order; the networks are the shipped checkpoints.
+MODELS = ("physics", "hybrid", "anp", "knn", "prior_mean")
+#: The push kinds a session holds (collect-priors' and trial's).
+KINDS = ("prior", "plan")
+
+
+@dataclass(frozen=True)
+class SessionPush:
+    """One completed push of a session: poses (x, y, θ; table frame) before and after, the
+    pusher's start and end, the view before it, and the simulator's true poses if recorded."""
+
+    before: np.ndarray
+    after: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    view: str
+    true_before: np.ndarray | None
+    true_after: np.ndarray | None
+
+
+def read_session(directory: Path) -> tuple[dict[str, Any], list[SessionPush]]:
+    """The session's meta and its completed pushes, read only; refused in one line: not a
+    session, a corrupt or unfinished log, a push started but not done (still being written,
+    or interrupted without an outcome)."""
+    directory = Path(directory)
+    meta_path, log_path = directory / "session.json", directory / "pushes.jsonl"
+    if not directory.is_dir() or not meta_path.is_file() or not log_path.is_file():
+        raise InvalidInputError(f"{directory}: not a session directory (session.json and "
+                                "pushes.jsonl expected)")  # fmt: skip
+    try:
+        meta = json.loads(meta_path.read_text())
+        data = log_path.read_text()
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InvalidInputError(f"{meta_path}: unreadable ({exc})") from None
+    if data and not data.endswith("\n"):
+        raise InvalidInputError(f"{log_path}: its last line is unfinished: the session is still "
+                                "being written (or was killed: resume it first)")  # fmt: skip
+    started: dict[tuple[str, int], dict] = {}
+    pushes: list[SessionPush] = []
+    for number, line in enumerate(data.splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError:
+            raise InvalidInputError(f"{log_path}: line {number} is corrupt") from None
+        kind = record.get("kind")
+        if kind not in KINDS:
+            continue
+        key = (kind, int(record.get("index", -1)))
+        if record.get("status") == "started":
+            started[key] = record
+        elif record.get("status") == "done":
+            merged = {**started.pop(key, {}), **record}
+            if merged.get("interrupted") or "after_pose" not in merged:
+                continue  # no measured outcome: not a push to score
+            truth = "sim_pose_before" in merged and "sim_pose_after" in merged
+            pushes.append(SessionPush(
+                np.asarray(merged["before_pose"], float), np.asarray(merged["after_pose"], float),
+                np.asarray(merged["start"], float), np.asarray(merged["end"], float),
+                merged["before_view"],
+                np.asarray(merged["sim_pose_before"], float) if truth else None,
+                np.asarray(merged["sim_pose_after"], float) if truth else None,
+            ))  # fmt: skip
+    if started:
+        raise InvalidInputError(f"{directory}: a push was started and not done (the session is "
+                                "still being written, or was interrupted: resume it first)")
+    return meta, pushes
+
+
+def _rotation(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def object_frame(outcome: np.ndarray, theta: float) -> np.ndarray:
+    """(dx, dy, dθ) in table axes to the object's frame at heading `theta`."""
+    return np.r_[_rotation(-theta) @ outcome[:2], outcome[2]]
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def measured_outcome(push: SessionPush) -> np.ndarray:
+    """The measured pose change in table axes (dx, dy of the centroid, dθ)."""
+    return np.r_[push.after[:2] - push.before[:2], _wrap(float(push.after[2] - push.before[2]))]
+
+
+def true_outcome(push: SessionPush, centroid: np.ndarray) -> np.ndarray | None:
+    """The simulator's true change of the object's centroid (`centroid`: in the polygon's frame,
+    which the simulator's poses are of) in table axes, and dθ; None without the truth."""
+    if push.true_before is None or push.true_after is None:
+        return None
+    b, a = push.true_before, push.true_after
+    cb = b[:2] + _rotation(float(b[2])) @ centroid
+    ca = a[:2] + _rotation(float(a[2])) @ centroid
+    return np.r_[ca - cb, _wrap(float(a[2] - b[2]))]
+
+
+class _Reference:
+    """kNN and the prior mean on expressed priors (the registry's references, table frame)."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def set_object(self, mask, mpp, starts, ends, outcomes) -> None:  # noqa: ANN001
+        self._starts, self._ends, self._outcomes = starts, ends, outcomes
+
+    def predict(self, starts: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.name == "prior_mean":
+            mean = np.repeat(self._outcomes.mean(0, keepdims=True), len(starts), 0)
+        else:
+            act = np.c_[self._starts, self._ends]
+            query = np.c_[starts, ends]
+            nearest = np.linalg.norm(query[:, None] - act[None], axis=2).argmin(1)
+            mean = self._outcomes[nearest]
+        return mean, np.full_like(mean, np.nan)
+
+
+def load_models(names: tuple[str, ...] = MODELS) -> dict[str, Any]:
+    """Each model's predictor: physics, the shipped networks, the references."""
+    from pushbot.model.checkpoint import shipped_checkpoint
+    from pushbot.model.loader import load_predictor
+
+    models: dict[str, Any] = {}
+    for name in names:
+        if name in ("knn", "prior_mean"):
+            models[name] = _Reference(name)
+        elif name == "physics":
+            models[name] = load_predictor(name)
+        else:  # the network shipped beside the default one
+            models[name] = load_predictor(name, shipped_checkpoint().with_name(f"{name}.pt"))
+    return models
+
+
+def evaluate_sessions(
+    directories: list[Path],
+    draws: int = DRAWS,
+    seed: int = 0,
+    models: dict[str, Any] | None = None,
+    bar: Any = None,
+) -> dict[str, Any]:
+    """The §5.4 protocol on the sessions in `directories` (each read first, with every view: a
+    bad one is refused before any work). Per session and overall: each model's translation
+    and rotation error (object frame, mm and degrees) against the measured outcome, the mean
+    measured motion and the error / motion ratio; with the simulator's truth also the error
+    against it and perception's error per push."""
+    sessions = []
+    for directory in directories:
+        meta, pushes = read_session(directory)
+        if len(pushes) < PRIORS + 1:
+            raise InvalidInputError(f"{directory}: {len(pushes)} completed pushes; the protocol "
+                                    f"needs at least {PRIORS + 1} ({PRIORS} priors and a test)")
+        views = {p.view: _load_view(Path(directory), p.view) for p in pushes}  # all, first
+        sessions.append((Path(directory), meta, pushes, views))
+    models = models if models is not None else load_models()
+    rng = np.random.default_rng(seed)
+    report: dict[str, Any] = {"protocol": PROTOCOL.format(draws=draws), "priors": PRIORS,
+                              "draws": draws,
+                              "models": list(models), "sessions": []}  # fmt: skip
+    overall: dict[str, dict[str, list]] = {m: {"t": [], "r": [], "t_true": [], "r_true": []}
+                                           for m in models}  # fmt: skip
+    overall_motion: dict[str, list] = {"t": [], "r": []}
+    perception_all: dict[str, list] = {"t": [], "r": []}
+    for directory, meta, pushes, views in sessions:
+        centroid = _polygon_centroid(meta)
+        errors = {m: {"t": [], "r": [], "t_true": [], "r_true": []} for m in models}
+        motion: dict[str, list] = {"t": [], "r": []}
+        perception: dict[str, list] = {"t": [], "r": []}
+        for p in pushes:  # perception's error, per push, against the truth
+            truth = true_outcome(p, centroid) if centroid is not None else None
+            if truth is not None:
+                err = object_frame(measured_outcome(p) - truth, float(p.before[2]))
+                perception["t"].append(float(np.hypot(*err[:2])))
+                perception["r"].append(abs(_wrap(float(err[2]))))
+        for _ in range(draws):
+            order = rng.permutation(len(pushes))
+            prior_ids, test_ids = order[:PRIORS], order[PRIORS:]
+            records = [(pushes[i].before, pushes[i].start, pushes[i].end, pushes[i].after)
+                       for i in prior_ids]  # fmt: skip
+            for t in test_ids:
+                test = pushes[t]
+                view = views[test.view]
+                priors = express_priors(records, test.before)
+                measured = object_frame(measured_outcome(test), float(test.before[2]))
+                truth = true_outcome(test, centroid) if centroid is not None else None
+                motion["t"].append(float(np.hypot(*measured[:2])))
+                motion["r"].append(abs(float(measured[2])))
+                # the predictor's frame is centred on the mask: everything shifted by its centre
+                centre = view["centre"]
+                for name, model in models.items():
+                    model.set_object(view["mask_topdown"], view["metres_per_pixel"],
+                                     priors["starts"] - centre, priors["ends"] - centre,
+                                     priors["outcomes"])  # fmt: skip
+                    mean, _ = model.predict((test.start - centre)[None], (test.end - centre)[None])
+                    predicted = object_frame(mean[0], float(test.before[2]))
+                    e = predicted - measured
+                    errors[name]["t"].append(float(np.hypot(*e[:2])))
+                    errors[name]["r"].append(abs(_wrap(float(e[2]))))
+                    if truth is not None:
+                        e = predicted - object_frame(truth, float(test.before[2]))
+                        errors[name]["t_true"].append(float(np.hypot(*e[:2])))
+                        errors[name]["r_true"].append(abs(_wrap(float(e[2]))))
+            if bar is not None:
+                bar.update(1)
+        report["sessions"].append({"session": str(directory),
+                                   "object": meta.get("object", meta.get("config")),
+                                   "pushes": len(pushes),
+                                   **_summary(errors, motion, perception)})  # fmt: skip
+        for m in models:
+            for k in overall[m]:
+                overall[m][k] += errors[m][k]
+        for k in ("t", "r"):
+            overall_motion[k] += motion[k]
+            perception_all[k] += perception[k]
+    report["overall"] = _summary(overall, overall_motion, perception_all)
+    return report
+
+
+PROTOCOL = (
+    "Per session (one object), {draws} draws of " + str(PRIORS) + " pushes as priors and the "
+    "rest as test "
+    "pushes, every model on the same draws (the paper's §5.4). Outcomes are the measured pose "
+    "changes (perception's mask centroid and tracked θ) in the object's frame before the push; "
+    "the priors are re-expressed on the object as each test push found it. Errors are the "
+    "mean over the test pushes of every draw."
+)
+
+
+def _summary(errors: dict[str, dict[str, list]], motion: dict[str, list],
+             perception: dict[str, list]) -> dict[str, Any]:  # fmt: skip
+    move_t = float(np.mean(motion["t"])) * 1000 if motion["t"] else float("nan")
+    move_r = math.degrees(float(np.mean(motion["r"]))) if motion["r"] else float("nan")
+    out: dict[str, Any] = {"tests": len(motion["t"]), "motion_mm": move_t,
+                           "motion_deg": move_r, "models": {}}  # fmt: skip
+    for name, e in errors.items():
+        t, r = float(np.mean(e["t"])) * 1000, math.degrees(float(np.mean(e["r"])))
+        row: dict[str, Any] = {"translation_mm": t, "rotation_deg": r,
+                               "translation_ratio": t / move_t, "rotation_ratio": r / move_r}
+        if e["t_true"]:
+            row["vs_truth_translation_mm"] = float(np.mean(e["t_true"])) * 1000
+            row["vs_truth_rotation_deg"] = math.degrees(float(np.mean(e["r_true"])))
+        out["models"][name] = row
+    if perception["t"]:
+        out["perception_error"] = {
+            "pushes": len(perception["t"]),
+            "translation_mm": float(np.mean(perception["t"])) * 1000,
+            "rotation_deg": math.degrees(float(np.mean(perception["r"]))),
+            "translation_max_mm": float(np.max(perception["t"])) * 1000,
+            "rotation_max_deg": math.degrees(float(np.max(perception["r"]))),
+        }
+    return out
+
+
+def _load_view(directory: Path, relative: str) -> dict[str, np.ndarray]:
+    path = directory / relative
+    try:
+        with np.load(path) as data:
+            mask, centre = np.asarray(data["mask_topdown"]), np.asarray(data["centre"], float)
+    except (OSError, KeyError, ValueError) as exc:
+        raise InvalidInputError(f"{path}: unreadable view ({exc})") from None
+    from pushbot_base.topdown import METRES_PER_PIXEL
+
+    return {"mask_topdown": mask, "centre": centre, "metres_per_pixel": METRES_PER_PIXEL}
+
+
+def _polygon_centroid(meta: dict[str, Any]) -> np.ndarray | None:
+    """The simulated object's centroid in its polygon's frame (the simulator's poses are of that
+    frame), from the session's rig config; None for a real rig or an unreadable config."""
+    config = meta.get("config")
+    if not config:
+        return None
+    from hardware.config import load_rig_config
+    from hardware.errors import PushbotError
+    from sim_backend.shapes import get_shape, load_polygon_file
+
+    try:
+        rig = load_rig_config(Path(config))
+        scene = rig.scene
+        if scene is None:
+            return None
+        vertices = (load_polygon_file(scene.polygon).vertices if scene.polygon
+                    else get_shape(scene.shape).vertices)  # fmt: skip
+    except (PushbotError, OSError):  # no truth to compare: the report says so
+        return None
+    from shapely.geometry import Polygon
+
+    c = Polygon(vertices).centroid
+    return np.array([c.x, c.y])
+
+
+def markdown_table(report: dict[str, Any]) -> str:
+    """Table 5/6's columns per model, overall, and perception's own error."""
+    o = report["overall"]
+    lines = [f"{report['protocol']}", "",
+             f"{len(report['sessions'])} sessions, {o['tests']} test pushes; mean motion "
+             f"{o['motion_mm']:.2f} mm / {o['motion_deg']:.2f}°", "",
+             "| model | translation error (mm) | rotation error (°) | ratio (t) | ratio (r) "
+             "| vs truth (mm / °) |", "|---|---|---|---|---|---|"]  # fmt: skip
+    for name, row in o["models"].items():
+        truth = (f"{row['vs_truth_translation_mm']:.2f} / {row['vs_truth_rotation_deg']:.2f}"
+                 if "vs_truth_translation_mm" in row else "")  # fmt: skip
+        lines.append(f"| {name} | {row['translation_mm']:.2f} | {row['rotation_deg']:.2f} | "
+                     f"{row['translation_ratio']:.1%} | {row['rotation_ratio']:.1%} | {truth} |")
+    if "perception_error" in o:
+        p = o["perception_error"]
+        lines += ["", f"Perception's error per push (measured vs true pose change, {p['pushes']} "
+                  f"pushes): {p['translation_mm']:.2f} mm / {p['rotation_deg']:.2f}° mean, "
+                  f"{p['translation_max_mm']:.2f} mm / {p['rotation_max_deg']:.2f}° max."]
+    return "\n".join(lines) + "\n"
