@@ -49,6 +49,17 @@ def test_a_recorded_session_is_scored_by_every_model_on_the_same_draws(session, 
     assert perception["translation_mm"] <= 1.0 and perception["rotation_deg"] <= 1.0
     assert table_path.read_text() == printed
     assert all(f"| {m} |" in printed for m in MODELS)
+    # the same pushes on the simulator's exact poses: the error is the error against the truth
+    exact = tmp_path / "exact.json"
+    assert main(["evaluate", "prediction", "--sessions", str(session), "--draws", "3",
+                 "--poses", "true", "--json", str(exact), "--no-progress"]) == 0  # fmt: skip
+    on_truth = json.loads(exact.read_text())["overall"]
+    assert on_truth["tests"] == overall["tests"] and "perception_error" not in on_truth
+    for row in on_truth["models"].values():
+        assert row["vs_truth_translation_mm"] == pytest.approx(row["translation_mm"])
+    # perception's poses cost the physics model little over exact ones here
+    assert rows["physics"]["translation_mm"] < 1.5 * on_truth["models"]["physics"][
+        "translation_mm"] + 0.5
 
 
 def test_bad_sessions_are_refused_in_one_line_with_nothing_written(session, tmp_path, capsys):

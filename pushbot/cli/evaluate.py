@@ -45,6 +45,9 @@ def register(groups: Subparsers) -> None:
                         "the simulator's truth, also the error against it and perception's")
     pred.add_argument("--draws", type=int, default=5,
                       help="with --sessions: draws of the priors per session")  # fmt: skip
+    pred.add_argument("--poses", choices=("measured", "true"), default="measured",
+                      help="with --sessions: perception's poses, or the simulator's true ones "
+                      "(the same pushes on exact poses)")  # fmt: skip
     pred.add_argument("--checkpoints", type=Path, nargs="+", help="checkpoint files")
     pred.add_argument("--models", default="knn,prior_mean",
                       help=f"reference models, comma-separated ({', '.join(REFERENCE_NAMES)}); "
@@ -181,7 +184,8 @@ def _session_prediction(args: argparse.Namespace) -> int:
     bar = progress_bar(total=len(args.sessions) * args.draws, desc="session draws",
                        enabled=not args.no_progress)  # fmt: skip
     try:
-        report = evaluate_sessions(args.sessions, args.draws, args.seed, bar=bar)
+        report = evaluate_sessions(args.sessions, args.draws, args.seed, bar=bar,
+                                   poses=args.poses)  # fmt: skip
     finally:
         bar.close()
     table = markdown_table(report)

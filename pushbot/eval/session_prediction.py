@@ -165,12 +165,17 @@ def evaluate_sessions(
     seed: int = 0,
     models: dict[str, Any] | None = None,
     bar: Any = None,
+    poses: str = "measured",
 ) -> dict[str, Any]:
     """The §5.4 protocol on the sessions in `directories` (each read first, with every view: a
     bad one is refused before any work). Per session and overall: each model's translation
     and rotation error (object frame, mm and degrees) against the measured outcome, the mean
     measured motion and the error / motion ratio; with the simulator's truth also the error
-    against it and perception's error per push."""
+    against it and perception's error per push. `poses`: "measured" (perception's), or "true"
+    (the simulator's, of the object's centroid: the same pushes on exact poses, the figure
+    the measured one is compared with)."""
+    if poses not in ("measured", "true"):
+        raise InvalidInputError(f"--poses {poses!r}: one of measured, true")
     sessions = []
     for directory in directories:
         meta, pushes = read_session(directory)
@@ -178,11 +183,13 @@ def evaluate_sessions(
             raise InvalidInputError(f"{directory}: {len(pushes)} completed pushes; the protocol "
                                     f"needs at least {PRIORS + 1} ({PRIORS} priors and a test)")
         views = {p.view: _load_view(Path(directory), p.view) for p in pushes}  # all, first
+        if poses == "true":
+            pushes = _on_true_poses(directory, meta, pushes)
         sessions.append((Path(directory), meta, pushes, views))
     models = models if models is not None else load_models()
     rng = np.random.default_rng(seed)
     report: dict[str, Any] = {"protocol": PROTOCOL.format(draws=draws), "priors": PRIORS,
-                              "draws": draws,
+                              "draws": draws, "poses": poses,
                               "models": list(models), "sessions": []}  # fmt: skip
     overall: dict[str, dict[str, list]] = {m: {"t": [], "r": [], "t_true": [], "r_true": []}
                                            for m in models}  # fmt: skip
@@ -193,7 +200,7 @@ def evaluate_sessions(
         errors = {m: {"t": [], "r": [], "t_true": [], "r_true": []} for m in models}
         motion: dict[str, list] = {"t": [], "r": []}
         perception: dict[str, list] = {"t": [], "r": []}
-        for p in pushes:  # perception's error, per push, against the truth
+        for p in pushes if poses == "measured" else []:  # perception's error, per push
             truth = true_outcome(p, centroid) if centroid is not None else None
             if truth is not None:
                 err = object_frame(measured_outcome(p) - truth, float(p.before[2]))
@@ -278,6 +285,22 @@ def _summary(errors: dict[str, dict[str, list]], motion: dict[str, list],
     return out
 
 
+def _on_true_poses(directory: Path, meta: dict[str, Any], pushes: list[SessionPush]
+                   ) -> list[SessionPush]:
+    """The pushes with the simulator's true poses of the object's centroid for perception's;
+    refused for a session without them."""
+    centroid = _polygon_centroid(meta)
+    if centroid is None or any(p.true_before is None for p in pushes):
+        raise InvalidInputError(f"{directory}: no simulator's truth recorded (--poses true is "
+                                "for the simulated rig's sessions)")  # fmt: skip
+
+    def centred(pose: np.ndarray) -> np.ndarray:
+        return np.r_[pose[:2] + _rotation(float(pose[2])) @ centroid, pose[2]]
+
+    return [SessionPush(centred(p.true_before), centred(p.true_after), p.start, p.end, p.view,
+                        p.true_before, p.true_after) for p in pushes]  # fmt: skip
+
+
 def _load_view(directory: Path, relative: str) -> dict[str, np.ndarray]:
     path = directory / relative
     try:
@@ -318,7 +341,7 @@ def _polygon_centroid(meta: dict[str, Any]) -> np.ndarray | None:
 def markdown_table(report: dict[str, Any]) -> str:
     """Table 5/6's columns per model, overall, and perception's own error."""
     o = report["overall"]
-    lines = [f"{report['protocol']}", "",
+    lines = [f"{report['protocol']} Poses: {report['poses']}.", "",
              f"{len(report['sessions'])} sessions, {o['tests']} test pushes; mean motion "
              f"{o['motion_mm']:.2f} mm / {o['motion_deg']:.2f}°", "",
              "| model | translation error (mm) | rotation error (°) | ratio (t) | ratio (r) "
