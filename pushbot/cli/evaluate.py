@@ -167,7 +167,11 @@ def _prediction(args: argparse.Namespace) -> int:
         args.data, args.checkpoints or [None], refs, args.split, args.tuples_per_config,
         args.seed, progress=not args.no_progress, part=args.part,
     )  # fmt: skip
-    table = markdown_table(report)
+    return _report(args, report, markdown_table(report))
+
+
+def _report(args: argparse.Namespace, report: dict, table: str) -> int:
+    """Write the report to --json and its table to --markdown, where asked; print the table."""
     if args.json:
         write_report(args.json, strict_json(report) + "\n")
     if args.markdown:
@@ -188,13 +192,7 @@ def _session_prediction(args: argparse.Namespace) -> int:
                                    poses=args.poses)  # fmt: skip
     finally:
         bar.close()
-    table = markdown_table(report)
-    if args.json:
-        write_report(args.json, strict_json(report) + "\n")
-    if args.markdown:
-        write_report(args.markdown, table)
-    print(table, end="")
-    return 0
+    return _report(args, report, markdown_table(report))
 
 
 def _perception(args: argparse.Namespace) -> int:
