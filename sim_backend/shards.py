@@ -11,6 +11,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pushbot_base.files import atomic_write
 from pushbot_base.topdown import MASK_SIZE
 from sim_backend.errors import DatasetError
 from sim_backend.planar import TIPPED_RAD
@@ -28,6 +29,71 @@ VERSION_CHANGES = {
     "(the drawn ratio is recorded and has no effect on any outcome; quasi-static pushing does "
     "not depend on it)",
 }
+
+
+#: A shard's columns, in order (one row a push).
+COLUMNS: tuple[str, ...] = (
+    "shape",
+    "split",
+    "config",
+    "push",
+    "contact_s",
+    "contact_x",
+    "contact_y",
+    "normal_x",
+    "normal_y",
+    "angle",
+    "pusher_start_x",
+    "pusher_start_y",
+    "pusher_end_x",
+    "pusher_end_y",
+    "pose_before_x",
+    "pose_before_y",
+    "pose_before_theta",
+    "pose_after_x",
+    "pose_after_y",
+    "pose_after_theta",
+    "com_before_x",
+    "com_before_y",
+    "com_before_z",
+    "com_after_x",
+    "com_after_y",
+    "com_after_z",
+    "dx",
+    "dy",
+    "dtheta",
+    "mass",
+    "com_x",
+    "com_y",
+    "inertia_ratio",
+    "contact_friction",
+    "surface_friction",
+    "max_tilt",
+    "mask",
+)
+_INT_COLUMNS = {"config": pa.int16(), "push": pa.int16()}
+_STR_COLUMNS = {"shape", "split"}
+
+
+
+
+def write_shard_file(path: Path, cols: dict[str, Any]) -> int:
+    """A shard's columns (:data:`COLUMNS`, one list or array each) written whole or not at all;
+    returns its number of pushes."""
+    arrays = {}
+    for name in COLUMNS:
+        if name in _INT_COLUMNS:
+            arrays[name] = pa.array(cols[name], type=_INT_COLUMNS[name])
+        elif name in _STR_COLUMNS:
+            arrays[name] = pa.array(cols[name], type=pa.string())
+        elif name == "mask":
+            arrays[name] = pa.array(cols[name], type=pa.binary())
+        else:
+            arrays[name] = pa.array(np.asarray(cols[name], dtype=np.float64))
+    table = pa.table(arrays)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"), durable=True)
+    return table.num_rows
 
 
 def shard_relpath(shape_name: str, config_index: int) -> str:

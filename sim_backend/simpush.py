@@ -20,7 +20,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow as pa
 import pyarrow.parquet as pq
 
 from hardware.errors import InvalidInputError
@@ -39,12 +38,14 @@ from sim_backend.planar import DATASET_SETTINGS, SimSettings
 from sim_backend.properties import CONFIGURATIONS_PER_SHAPE, draw_configurations, shape_seed
 from sim_backend.shapes import Shape
 from sim_backend.shards import (
+    COLUMNS,
     FORMAT,
     FORMAT_VERSION,
     VERSION_CHANGES,
     pack_mask,
     read_manifest,
     shard_relpath,
+    write_shard_file,
 )
 
 CONTACT_POINTS = 18
@@ -133,67 +134,10 @@ def simulate_shard(task: ShardTask) -> dict[str, np.ndarray | list]:
     return cols
 
 
-COLUMNS: tuple[str, ...] = (
-    "shape",
-    "split",
-    "config",
-    "push",
-    "contact_s",
-    "contact_x",
-    "contact_y",
-    "normal_x",
-    "normal_y",
-    "angle",
-    "pusher_start_x",
-    "pusher_start_y",
-    "pusher_end_x",
-    "pusher_end_y",
-    "pose_before_x",
-    "pose_before_y",
-    "pose_before_theta",
-    "pose_after_x",
-    "pose_after_y",
-    "pose_after_theta",
-    "com_before_x",
-    "com_before_y",
-    "com_before_z",
-    "com_after_x",
-    "com_after_y",
-    "com_after_z",
-    "dx",
-    "dy",
-    "dtheta",
-    "mass",
-    "com_x",
-    "com_y",
-    "inertia_ratio",
-    "contact_friction",
-    "surface_friction",
-    "max_tilt",
-    "mask",
-)
-_INT_COLUMNS = {"config": pa.int16(), "push": pa.int16()}
-_STR_COLUMNS = {"shape", "split"}
-
-
 def write_shard(task: ShardTask) -> tuple[str, int]:
     """Simulate one shard and write it atomically; returns (path, number of pushes)."""
-    cols = simulate_shard(task)
-    arrays = {}
-    for name in COLUMNS:
-        if name in _INT_COLUMNS:
-            arrays[name] = pa.array(cols[name], type=_INT_COLUMNS[name])
-        elif name in _STR_COLUMNS:
-            arrays[name] = pa.array(cols[name], type=pa.string())
-        elif name == "mask":
-            arrays[name] = pa.array(cols[name], type=pa.binary())
-        else:
-            arrays[name] = pa.array(np.asarray(cols[name], dtype=np.float64))
-    table = pa.table(arrays)
-    path = Path(task.path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"), durable=True)
-    return task.path, table.num_rows
+    rows = write_shard_file(Path(task.path), simulate_shard(task))
+    return task.path, rows
 
 
 # -- the run --------------------------------------------------------------------------------

@@ -60,6 +60,19 @@ def prior_session(_prior_session_once: Path, tmp_path: Path) -> Path:
 
 
 @pytest.fixture(scope="session")
+def long_session_once(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One recorded 30-push `collect-priors` session on `configs/sim.yaml` (the paper's §5.4
+    count), made once per run: read it, never write into it."""
+    from pushbot.cli import main
+
+    out = tmp_path_factory.mktemp("long") / "box"
+    config = Path(__file__).resolve().parents[1] / "configs" / "sim.yaml"
+    assert main(["collect-priors", "--config", str(config), "--out", str(out),
+                 "--pushes", "30"]) == 0  # fmt: skip
+    return out
+
+
+@pytest.fixture(scope="session")
 def browser():  # noqa: ANN201 - Playwright's Browser
     """One headless Chromium for every browser test of the run (each opens its own tabs)."""
     from playwright.sync_api import sync_playwright

@@ -18,8 +18,8 @@ from support import cli
 from pushbot_base.topdown import MASK_SIZE
 from sim_backend.properties import CONFIGURATIONS_PER_SHAPE, draw_configurations
 from sim_backend.shapes import get_shape
-from sim_backend.shards import dataset_info, unpack_mask
-from sim_backend.simpush import COLUMNS, GenerationPlan, generate
+from sim_backend.shards import COLUMNS, dataset_info, unpack_mask
+from sim_backend.simpush import GenerationPlan, generate
 
 SHAPE = "rect_8x5"
 

@@ -66,6 +66,28 @@ def register(groups: Subparsers) -> None:
     phys.add_argument("--no-progress", action="store_true")
     phys.set_defaults(run=_physics)
 
+    imp = cmds.add_parser(
+        "import",
+        help="a rig's recorded sessions of one object as SimPush shards",
+        formatter_class=Formatter,
+        description="Each session (collect-priors or trial, at least 30 completed pushes) becomes "
+        "one shard of object --name: every push re-expressed on the object as the session's "
+        "first view saw it, its outcome the measured pose change in the object's frame, the "
+        "mask that view's; the rig config is named in the manifest, properties are NaN. "
+        "`evaluate prediction --data DIR --split all` and `train --data DIR` read the result. "
+        "Sessions of another object are refused; an --out of earlier imports gains the object.",
+        epilog="example:\n  pushbot dataset import runs/mug-felt runs/mug-wood --name mug "
+        "--out data/lab",
+    )
+    imp.add_argument("sessions", type=Path, nargs="+", metavar="SESSION")
+    imp.add_argument("--out", type=output_dir, required=True, help="dataset directory")
+    imp.add_argument("--name", help="the object's name (default: the first session's folder)")
+    imp.add_argument("--split", choices=("train", "test"), default="train",
+                     help="the split its shards belong to (default: train)")
+    imp.add_argument("--drop-interrupted", action="store_true",
+                     help="leave out pushes interrupted without an outcome (else refused)")
+    imp.set_defaults(run=_import)
+
 
 def _generate(args: argparse.Namespace) -> int:
     from sim_backend.shapes import shapes_with_polygons
@@ -102,7 +124,7 @@ def _info(args: argparse.Namespace) -> int:
     print(f"mean |transl.|   {info['mean_translation_mm']:.2f} mm")
     print(f"mean |rotation|  {info['mean_rotation_deg']:.2f} deg")
     if info["tipped_pushes"] is None:
-        print("tipped pushes    unknown (a format-1 dataset records no tilt)")
+        print("tipped pushes    unknown (not recorded: a format-1 dataset, or imported sessions)")
     else:
         print(f"tipped pushes    {info['tipped_pushes']} (largest tilt "
               f"{info['max_tilt_deg'] or 0:.1f}°; over 10° counts as tipped)")  # fmt: skip
@@ -118,4 +140,16 @@ def _physics(args: argparse.Namespace) -> int:
     counts = build_cache(args.data, args.split, args.tuples, args.seed, args.workers,
                          progress=not args.no_progress)  # fmt: skip
     print(f"{args.data}: physics fits made for {counts['made']} shards, {counts['kept']} kept")
+    return 0
+
+
+def _import(args: argparse.Namespace) -> int:
+    from pushbot.sessions.dataset_import import import_sessions
+
+    manifest = import_sessions(args.sessions, args.out, args.name, args.split,
+                               args.drop_interrupted)  # fmt: skip
+    name = args.name or args.sessions[0].name
+    shards = [e for e in manifest["shards"].values() if e["shape"] == name]
+    print(f"{args.out}: object {name!r}, {len(shards)} shards, "
+          f"{sum(e['pushes'] for e in shards)} pushes ({args.split} split)")
     return 0

@@ -86,12 +86,16 @@ class _Scores:
 
     def add_identification(self, aux: dict[str, torch.Tensor], batch: dict) -> None:
         """Score identified parameters (a model whose ``aux`` has them) against the truth."""
-        if "cop" in aux:
+        if "cop" in aux:  # the truth is NaN where it is unknown (imported sessions)
             err = torch.linalg.vector_norm(aux["cop"].double() - batch["com"].double(), dim=-1)
-            self.cop_error.append(err.numpy())
+            err = err.numpy()
+            if np.isfinite(err).any():
+                self.cop_error.append(err[np.isfinite(err)])
         if "mu_contact" in aux:
             mu_true = batch["properties"][:, 5].double()
-            self.mu_error.append((aux["mu_contact"].double() - mu_true).abs().numpy())
+            mu = (aux["mu_contact"].double() - mu_true).abs().numpy()
+            if np.isfinite(mu).any():
+                self.mu_error.append(mu[np.isfinite(mu)])
 
     def result(self) -> dict[str, Any]:
         t = np.concatenate(self.translation) * 1000.0
@@ -112,7 +116,7 @@ class _Scores:
         else:
             out["within_1sigma"] = None
             out["within_2sigma"] = None
-        if self.cop_error:
+        if self.cop_error and self.mu_error:
             cop = np.concatenate(self.cop_error) * 1000.0
             mu = np.concatenate(self.mu_error)
             out["identification"] = {
@@ -263,17 +267,9 @@ def markdown_table(report: dict[str, Any]) -> str:
             lines.append(f"| {name} | {cop['mean']:.1f} | {cop['median']:.1f} "
                          f"| {i['within_5mm_of_com']:.0%} | {mu['mean']:.2f} "
                          f"| {mu['median']:.2f} |")  # fmt: skip
-    lines += ["", "By the drawn yaw-inertia ratio (trimmed means, translation mm / rotation °):",
-              "", "| model | " + " | ".join(
-                  f"ratio {b['ratio']} ({b['test_pushes']} pushes)"
-                  for b in next(iter(report["models"].values()))["by_inertia_ratio"]) + " |",
-              "|---|---|---|---|"]  # fmt: skip
-    for name, r in report["models"].items():
-        cells = " | ".join(
-            "–" if b["test_pushes"] == 0 else f"{b['translation_mm']:.2f} / {b['rotation_deg']:.2f}"
-            for b in r["by_inertia_ratio"]
-        )
-        lines.append(f"| {name} | {cells} |")
+    bins = next(iter(report["models"].values()))["by_inertia_ratio"]
+    if any(b["test_pushes"] for b in bins):  # no ratio drawn: imported sessions
+        lines += _inertia_table(report)
     paired = {n: r["vs_physics"] for n, r in report["models"].items()
               if "vs_physics" in r and n != "physics"}  # fmt: skip
     if paired:
@@ -284,3 +280,18 @@ def markdown_table(report: dict[str, Any]) -> str:
             lines.append(f"| {name} | {v['translation_mm']:+.2f} ± {v['translation_se_mm']:.2f} "
                          f"| {v['rotation_deg']:+.2f} ± {v['rotation_se_deg']:.2f} |")  # fmt: skip
     return "\n".join(lines) + "\n"
+
+
+def _inertia_table(report: dict[str, Any]) -> list[str]:
+    lines = ["", "By the drawn yaw-inertia ratio (trimmed means, translation mm / rotation °):",
+              "", "| model | " + " | ".join(
+                  f"ratio {b['ratio']} ({b['test_pushes']} pushes)"
+                  for b in next(iter(report["models"].values()))["by_inertia_ratio"]) + " |",
+              "|---|---|---|---|"]  # fmt: skip
+    for name, r in report["models"].items():
+        cells = " | ".join(
+            "–" if b["test_pushes"] == 0 else f"{b['translation_mm']:.2f} / {b['rotation_deg']:.2f}"
+            for b in r["by_inertia_ratio"]
+        )
+        lines.append(f"| {name} | {cells} |")
+    return lines

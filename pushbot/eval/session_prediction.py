@@ -10,9 +10,8 @@ reported too: what the camera costs is a number.
 
 from __future__ import annotations
 
-import json
 import math
-from dataclasses import dataclass
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -20,77 +19,12 @@ import numpy as np
 
 from hardware.errors import InvalidInputError
 from pushbot.planning.trial import express_priors
+from pushbot.sessions.reading import SessionPush, load_view, read_session
 
 PRIORS = 12
 DRAWS = 5
 #: The models compared, in the report's order; the networks are the shipped checkpoints.
 MODELS = ("physics", "hybrid", "anp", "knn", "prior_mean")
-#: The push kinds a session holds (collect-priors' and trial's).
-KINDS = ("prior", "plan")
-
-
-@dataclass(frozen=True)
-class SessionPush:
-    """One completed push of a session: poses (x, y, θ; table frame) before and after, the
-    pusher's start and end, the view before it, and the simulator's true poses if recorded."""
-
-    before: np.ndarray
-    after: np.ndarray
-    start: np.ndarray
-    end: np.ndarray
-    view: str
-    true_before: np.ndarray | None
-    true_after: np.ndarray | None
-
-
-def read_session(directory: Path) -> tuple[dict[str, Any], list[SessionPush]]:
-    """The session's meta and its completed pushes, read only; refused in one line: not a
-    session, a corrupt or unfinished log, a push started but not done (still being written,
-    or interrupted without an outcome)."""
-    directory = Path(directory)
-    meta_path, log_path = directory / "session.json", directory / "pushes.jsonl"
-    if not directory.is_dir() or not meta_path.is_file() or not log_path.is_file():
-        raise InvalidInputError(f"{directory}: not a session directory (session.json and "
-                                "pushes.jsonl expected)")  # fmt: skip
-    try:
-        meta = json.loads(meta_path.read_text())
-        data = log_path.read_text()
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InvalidInputError(f"{meta_path}: unreadable ({exc})") from None
-    if data and not data.endswith("\n"):
-        raise InvalidInputError(f"{log_path}: its last line is unfinished: the session is still "
-                                "being written (or was killed: resume it first)")  # fmt: skip
-    started: dict[tuple[str, int], dict] = {}
-    pushes: list[SessionPush] = []
-    for number, line in enumerate(data.splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError:
-            raise InvalidInputError(f"{log_path}: line {number} is corrupt") from None
-        kind = record.get("kind")
-        if kind not in KINDS:
-            continue
-        key = (kind, int(record.get("index", -1)))
-        if record.get("status") == "started":
-            started[key] = record
-        elif record.get("status") == "done":
-            merged = {**started.pop(key, {}), **record}
-            if merged.get("interrupted") or "after_pose" not in merged:
-                continue  # no measured outcome: not a push to score
-            truth = "sim_pose_before" in merged and "sim_pose_after" in merged
-            pushes.append(SessionPush(
-                np.asarray(merged["before_pose"], float), np.asarray(merged["after_pose"], float),
-                np.asarray(merged["start"], float), np.asarray(merged["end"], float),
-                merged["before_view"],
-                np.asarray(merged["sim_pose_before"], float) if truth else None,
-                np.asarray(merged["sim_pose_after"], float) if truth else None,
-            ))  # fmt: skip
-    if started:
-        raise InvalidInputError(f"{directory}: a push was started and not done (the session is "
-                                "still being written, or was interrupted: resume it first)")
-    return meta, pushes
 
 
 def _rotation(theta: float) -> np.ndarray:
@@ -178,11 +112,12 @@ def evaluate_sessions(
         raise InvalidInputError(f"--poses {poses!r}: one of measured, true")
     sessions = []
     for directory in directories:
-        meta, pushes = read_session(directory)
+        session = read_session(directory)
+        meta, pushes = session.meta, session.pushes
         if len(pushes) < PRIORS + 1:
             raise InvalidInputError(f"{directory}: {len(pushes)} completed pushes; the protocol "
                                     f"needs at least {PRIORS + 1} ({PRIORS} priors and a test)")
-        views = {p.view: _load_view(Path(directory), p.view) for p in pushes}  # all, first
+        views = {p.view: load_view(Path(directory), p.view) for p in pushes}  # all, first
         if poses == "true":
             pushes = _on_true_poses(directory, meta, pushes)
         sessions.append((Path(directory), meta, pushes, views))
@@ -211,27 +146,33 @@ def evaluate_sessions(
             prior_ids, test_ids = order[:PRIORS], order[PRIORS:]
             records = [(pushes[i].before, pushes[i].start, pushes[i].end, pushes[i].after)
                        for i in prior_ids]  # fmt: skip
-            for t in test_ids:
-                test = pushes[t]
-                view = views[test.view]
-                priors = express_priors(records, test.before)
-                measured = object_frame(measured_outcome(test), float(test.before[2]))
-                truth = true_outcome(test, centroid) if centroid is not None else None
-                motion["t"].append(float(np.hypot(*measured[:2])))
-                motion["r"].append(abs(float(measured[2])))
-                # the predictor's frame is centred on the mask: everything shifted by its centre
-                centre = view["centre"]
-                for name, model in models.items():
-                    model.set_object(view["mask_topdown"], view["metres_per_pixel"],
-                                     priors["starts"] - centre, priors["ends"] - centre,
-                                     priors["outcomes"])  # fmt: skip
-                    mean, _ = model.predict((test.start - centre)[None], (test.end - centre)[None])
-                    predicted = object_frame(mean[0], float(test.before[2]))
-                    e = predicted - measured
+            # as the planner does: one fit per draw, on one view (the first test push's), and
+            # every test push moved into that view's frame
+            reference = pushes[test_ids[0]]
+            view = views[reference.view]
+            priors = express_priors(records, reference.before)
+            tests = [pushes[t] for t in test_ids]
+            moved = express_priors([(t.before, t.start, t.end, t.after) for t in tests],
+                                   reference.before)  # fmt: skip
+            centre = view["centre"]  # the predictor's frame is centred on the mask
+            heading = float(reference.before[2])
+            measured = [object_frame(measured_outcome(t), float(t.before[2])) for t in tests]
+            truths = [true_outcome(t, centroid) if centroid is not None else None for t in tests]
+            for m in measured:
+                motion["t"].append(float(np.hypot(*m[:2])))
+                motion["r"].append(abs(float(m[2])))
+            for name, model in models.items():
+                model.set_object(view["mask_topdown"], view["metres_per_pixel"],
+                                 priors["starts"] - centre, priors["ends"] - centre,
+                                 priors["outcomes"])  # fmt: skip
+                means, _ = model.predict(moved["starts"] - centre, moved["ends"] - centre)
+                for mean, m, truth, t in zip(means, measured, truths, tests, strict=True):
+                    predicted = object_frame(mean, heading)
+                    e = predicted - m
                     errors[name]["t"].append(float(np.hypot(*e[:2])))
                     errors[name]["r"].append(abs(_wrap(float(e[2]))))
                     if truth is not None:
-                        e = predicted - object_frame(truth, float(test.before[2]))
+                        e = predicted - object_frame(truth, float(t.before[2]))
                         errors[name]["t_true"].append(float(np.hypot(*e[:2])))
                         errors[name]["r_true"].append(abs(_wrap(float(e[2]))))
             if bar is not None:
@@ -254,9 +195,10 @@ PROTOCOL = (
     "Per session (one object), {draws} draws of " + str(PRIORS) + " pushes as priors and the "
     "rest as test "
     "pushes, every model on the same draws (the paper's §5.4). Outcomes are the measured pose "
-    "changes (perception's mask centroid and tracked θ) in the object's frame before the push; "
-    "the priors are re-expressed on the object as each test push found it. Errors are the "
-    "mean over the test pushes of every draw."
+    "changes (perception's mask centroid and tracked θ) in the object's frame before the push. "
+    "As the planner does, each model is fitted once a draw, on the view before the draw's first "
+    "test push, and every test push is moved onto the object as that view saw it. Errors are "
+    "the mean over the test pushes of every draw."
 )
 
 
@@ -297,20 +239,8 @@ def _on_true_poses(directory: Path, meta: dict[str, Any], pushes: list[SessionPu
     def centred(pose: np.ndarray) -> np.ndarray:
         return np.r_[pose[:2] + _rotation(float(pose[2])) @ centroid, pose[2]]
 
-    return [SessionPush(centred(p.true_before), centred(p.true_after), p.start, p.end, p.view,
-                        p.true_before, p.true_after) for p in pushes]  # fmt: skip
-
-
-def _load_view(directory: Path, relative: str) -> dict[str, np.ndarray]:
-    path = directory / relative
-    try:
-        with np.load(path) as data:
-            mask, centre = np.asarray(data["mask_topdown"]), np.asarray(data["centre"], float)
-    except (OSError, KeyError, ValueError) as exc:
-        raise InvalidInputError(f"{path}: unreadable view ({exc})") from None
-    from pushbot_base.topdown import METRES_PER_PIXEL
-
-    return {"mask_topdown": mask, "centre": centre, "metres_per_pixel": METRES_PER_PIXEL}
+    return [replace(p, before=centred(p.true_before), after=centred(p.true_after))
+            for p in pushes]
 
 
 def _polygon_centroid(meta: dict[str, Any]) -> np.ndarray | None:
