@@ -1,4 +1,5 @@
-"""`pushbot calibrate intrinsics | handeye`: the camera's intrinsics and where it sits."""
+"""`pushbot calibrate intrinsics | handeye | model-std`: the camera's intrinsics, where it sits, and
+the physics model's std from a rig's own sessions."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import glob
 from pathlib import Path
 
 from hardware.errors import InvalidInputError
-from pushbot.cli.common import Formatter, Subparsers, add_group
+from pushbot.cli.common import Formatter, Subparsers, add_group, check_positive, output_file
 from pushbot_base.files import strict_json
 
 
@@ -71,6 +72,28 @@ def register(groups: Subparsers) -> None:
     handeye.add_argument("--json", action="store_true", help="print the report as JSON")
     handeye.set_defaults(run=_handeye)
 
+    std = cmds.add_parser(
+        "model-std",
+        help="the physics model's std constants from a rig's own sessions",
+        formatter_class=Formatter,
+        description="The physics model has nothing to train; what a lab can fit to its own "
+        "pushes is how far its predictions stray, the std the planner weighs them by. On each "
+        "session's --draws draws of 12 priors (as `evaluate prediction --sessions`), the "
+        "constants are chosen so that 60-76%% of the test pushes' errors fall within 1 std "
+        "and 90-98%% within 2. The report gives the coverage of the shipped constants and of "
+        "the chosen ones, on the sessions themselves and leaving each session out. `trial "
+        "--model-std FILE` and `evaluate prediction --sessions ... --model-std FILE` use them.",
+        epilog="example:\n  pushbot calibrate model-std --sessions runs/mug-felt runs/box-felt "
+        "--out calib/model-std.json",
+    )
+    std.add_argument("--sessions", type=Path, nargs="+", required=True, metavar="DIR")
+    std.add_argument("--out", type=output_file, required=True, help="the std file (JSON) to write")
+    std.add_argument("--draws", type=int, default=5, help="draws of the priors per session")
+    std.add_argument("--seed", type=int, default=0)
+    std.add_argument("--json", action="store_true", help="print the report as JSON")
+    std.add_argument("--no-progress", action="store_true")
+    std.set_defaults(run=_model_std)
+
 
 def _calibrate_intrinsics(args: argparse.Namespace) -> int:
     from calibration.board import Board
@@ -123,4 +146,34 @@ def _handeye(args: argparse.Namespace) -> int:
         print(f"against the simulated true mount: {r['true_mount_error_mm']:.3f} mm, "
               f"{r['true_mount_error_deg']:.4f}°")  # fmt: skip
     print(f"wrote {args.out}")
+    return 0
+
+
+def _model_std(args: argparse.Namespace) -> int:
+    from pushbot.eval.session_std import calibrate_from_sessions
+    from pushbot_base.progress import progress_bar
+
+    check_positive(args.draws, "--draws")
+    bar = progress_bar(total=len(args.sessions) * args.draws, desc="session draws",
+                       enabled=not args.no_progress)  # fmt: skip
+    try:
+        report = calibrate_from_sessions(args.sessions, args.out, args.draws, args.seed, bar)
+    finally:
+        bar.close()
+    if args.json:
+        print(strict_json(report))
+        return 0
+    print(f"{report['test_pushes']} test pushes of {len(report['sessions'])} sessions")
+    for which in ("shipped", "chosen"):
+        r = report[which]
+        c = r["constants"]
+        print(f"{which:8s} residual {c['residual']}, relative {c['relative']}, floor "
+              f"{[round(v, 5) for v in c['floor']]}: within 1σ {r['within_1sigma']:.2f}, "
+              f"2σ {r['within_2sigma']:.2f}")  # fmt: skip
+    if "leave_one_session_out" in report:
+        lo = report["leave_one_session_out"]
+        print(f"leaving each session out: shipped {lo['shipped']['within_1sigma']:.2f} / "
+              f"{lo['shipped']['within_2sigma']:.2f}, chosen {lo['chosen']['within_1sigma']:.2f}"
+              f" / {lo['chosen']['within_2sigma']:.2f} (within 1σ / 2σ)")  # fmt: skip
+    print(f"written: {args.out}")
     return 0

@@ -48,7 +48,11 @@ def register(groups: Subparsers) -> None:
     pred.add_argument("--poses", choices=("measured", "true"), default="measured",
                       help="with --sessions: perception's poses, or the simulator's true ones "
                       "(the same pushes on exact poses)")  # fmt: skip
-    pred.add_argument("--checkpoints", type=Path, nargs="+", help="checkpoint files")
+    pred.add_argument("--checkpoints", type=Path, nargs="+",
+                      help="checkpoint files (with --sessions: scored beside the shipped ones)")
+    pred.add_argument("--model-std", type=Path, metavar="FILE",
+                      help="with --sessions: the physics model's std constants from "
+                      "`calibrate model-std` (default: the train split's)")  # fmt: skip
     pred.add_argument("--models", default="knn,prior_mean",
                       help=f"reference models, comma-separated ({', '.join(REFERENCE_NAMES)}); "
                       "'none' for none")  # fmt: skip
@@ -158,6 +162,9 @@ def _prediction(args: argparse.Namespace) -> int:
     if args.sessions:
         return _session_prediction(args)
 
+    if args.model_std is not None:
+        raise InvalidInputError("--model-std is for --sessions (the SimPush evaluation scores "
+                                "the train split's constants)")  # fmt: skip
     refs = [] if args.models.strip() == "none" else [m for m in args.models.split(",") if m]
     check_positive(args.tuples_per_config, "--tuples-per-config")
     if args.part == "validation" and args.split != "train":
@@ -181,14 +188,15 @@ def _report(args: argparse.Namespace, report: dict, table: str) -> int:
 
 
 def _session_prediction(args: argparse.Namespace) -> int:
-    from pushbot.eval.session_prediction import evaluate_sessions, markdown_table
+    from pushbot.eval.session_prediction import evaluate_sessions, load_models, markdown_table
     from pushbot_base.progress import progress_bar
 
     check_positive(args.draws, "--draws")
     bar = progress_bar(total=len(args.sessions) * args.draws, desc="session draws",
                        enabled=not args.no_progress)  # fmt: skip
     try:
-        report = evaluate_sessions(args.sessions, args.draws, args.seed, bar=bar,
+        models = load_models(checkpoints=args.checkpoints, model_std=args.model_std)
+        report = evaluate_sessions(args.sessions, args.draws, args.seed, models, bar=bar,
                                    poses=args.poses)  # fmt: skip
     finally:
         bar.close()

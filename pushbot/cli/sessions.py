@@ -75,6 +75,9 @@ def register(groups: Subparsers) -> None:
                        help="a network checkpoint (default: none, the physics model)")
     trial.add_argument("--model", help="'physics' (identified from the priors, no checkpoint), "
                        "or the model the checkpoint must hold")  # fmt: skip
+    trial.add_argument("--model-std", type=Path, metavar="FILE",
+                       help="the physics model's std constants from `calibrate model-std` "
+                       "(default: the train split's)")  # fmt: skip
     trial.add_argument("--resume", action="store_true")
     trial.add_argument("--seed", type=int, default=0)
     trial.add_argument("--json", type=output_file, dest="json_out", help="write the result here")
@@ -150,7 +153,7 @@ def _trial(args: argparse.Namespace) -> int:
         check_trial_target(args.config, args.target)
     result = trial_job(args.config, args.priors, out, args.target, args.distance, args.planner,
                        args.max_steps, args.threshold, args.checkpoint, args.resume,
-                       args.seed, args.model, args.nominal_mount)  # fmt: skip
+                       args.seed, args.model, args.nominal_mount, args.model_std)  # fmt: skip
     if args.json_out:
         write_json(args.json_out, result)
     word = "reached" if result["success"] else "did not reach"

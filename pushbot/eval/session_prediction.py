@@ -11,7 +11,7 @@ reported too: what the camera costs is a number.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -77,8 +77,14 @@ class _Reference:
         return mean, np.full_like(mean, np.nan)
 
 
-def load_models(names: tuple[str, ...] = MODELS) -> dict[str, Any]:
-    """Each model's predictor: physics, the shipped networks, the references."""
+def load_models(
+    names: tuple[str, ...] = MODELS,
+    checkpoints: list[Path] | None = None,
+    model_std: Path | None = None,
+) -> dict[str, Any]:
+    """Each model's predictor: physics (with `model_std`'s std constants, where given), the
+    shipped networks, the references, and then each of `checkpoints` under its model's name
+    and file (a fine-tuned network beside the shipped one)."""
     from pushbot.model.checkpoint import shipped_checkpoint
     from pushbot.model.loader import load_predictor
 
@@ -87,27 +93,44 @@ def load_models(names: tuple[str, ...] = MODELS) -> dict[str, Any]:
         if name in ("knn", "prior_mean"):
             models[name] = _Reference(name)
         elif name == "physics":
-            models[name] = load_predictor(name)
+            models[name] = load_predictor(name, model_std=model_std)
         else:  # the network shipped beside the default one
             models[name] = load_predictor(name, shipped_checkpoint().with_name(f"{name}.pt"))
+    for path in checkpoints or []:
+        predictor = load_predictor(None, path)
+        label = f"{predictor.name} ({Path(path).name})"
+        if label in models:
+            raise InvalidInputError(f"--checkpoints names {path} twice")
+        models[label] = predictor
     return models
 
 
-def evaluate_sessions(
-    directories: list[Path],
-    draws: int = DRAWS,
-    seed: int = 0,
-    models: dict[str, Any] | None = None,
-    bar: Any = None,
-    poses: str = "measured",
-) -> dict[str, Any]:
-    """The §5.4 protocol on the sessions in `directories` (each read first, with every view: a
-    bad one is refused before any work). Per session and overall: each model's translation
-    and rotation error (object frame, mm and degrees) against the measured outcome, the mean
-    measured motion and the error / motion ratio; with the simulator's truth also the error
-    against it and perception's error per push. `poses`: "measured" (perception's), or "true"
-    (the simulator's, of the object's centroid: the same pushes on exact poses, the figure
-    the measured one is compared with)."""
+@dataclass(frozen=True)
+class DrawPredictions:
+    """One draw of one session: every test push's measured outcome (object frame), and per model
+    the predicted mean and std (the fitted view's table axes) and the prior residual RMS (the
+    physics fit's, else None); `heading` turns the object frame into those axes."""
+
+    tests: list[SessionPush]
+    measured: np.ndarray
+    truths: list[np.ndarray | None]
+    heading: float
+    means: dict[str, np.ndarray]
+    stds: dict[str, np.ndarray]
+    residual_rms: dict[str, np.ndarray | None]
+
+    def errors_in_axes(self, name: str) -> np.ndarray:
+        """(N, 3) predicted minus measured, in the axes the std is in."""
+        R = _rotation(self.heading)
+        measured = np.c_[self.measured[:, :2] @ R.T, self.measured[:, 2]]
+        e = self.means[name] - measured
+        e[:, 2] = (e[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        return e
+
+
+def read_sessions(directories: list[Path], poses: str = "measured") -> list[tuple]:
+    """Each session read with every view (a bad one refused before any work): (directory, meta,
+    pushes, views); `poses` "true" puts the simulator's poses for perception's."""
     if poses not in ("measured", "true"):
         raise InvalidInputError(f"--poses {poses!r}: one of measured, true")
     sessions = []
@@ -121,18 +144,67 @@ def evaluate_sessions(
         if poses == "true":
             pushes = _on_true_poses(directory, meta, pushes)
         sessions.append((Path(directory), meta, pushes, views))
+    return sessions
+
+
+def draw_predictions(
+    pushes: list[SessionPush], views: dict[str, Any], centroid: Any, models: dict[str, Any],
+    rng: np.random.Generator,
+) -> DrawPredictions:
+    """One draw of 12 priors and the rest as tests; every model fitted once, as the planner
+    does: on one view (the first test push's), every test push moved onto that view's object."""
+    order = rng.permutation(len(pushes))
+    prior_ids, test_ids = order[:PRIORS], order[PRIORS:]
+    records = [(pushes[i].before, pushes[i].start, pushes[i].end, pushes[i].after)
+               for i in prior_ids]  # fmt: skip
+    reference = pushes[test_ids[0]]
+    view = views[reference.view]
+    priors = express_priors(records, reference.before)
+    tests = [pushes[t] for t in test_ids]
+    moved = express_priors([(t.before, t.start, t.end, t.after) for t in tests],
+                           reference.before)  # fmt: skip
+    centre = view["centre"]  # the predictor's frame is centred on the mask
+    means, stds, rms = {}, {}, {}
+    for name, model in models.items():
+        model.set_object(view["mask_topdown"], view["metres_per_pixel"],
+                         priors["starts"] - centre, priors["ends"] - centre,
+                         priors["outcomes"])  # fmt: skip
+        means[name], stds[name] = model.predict(moved["starts"] - centre, moved["ends"] - centre)
+        fit = getattr(model, "fit", None)
+        rms[name] = None if fit is None else np.asarray(fit.residual_rms)
+    measured = np.array([object_frame(measured_outcome(t), float(t.before[2])) for t in tests])
+    truths = [true_outcome(t, centroid) if centroid is not None else None for t in tests]
+    return DrawPredictions(tests, measured, truths, float(reference.before[2]), means, stds, rms)
+
+
+def evaluate_sessions(
+    directories: list[Path],
+    draws: int = DRAWS,
+    seed: int = 0,
+    models: dict[str, Any] | None = None,
+    bar: Any = None,
+    poses: str = "measured",
+) -> dict[str, Any]:
+    """The §5.4 protocol on the sessions in `directories`. Per session and overall: each
+    model's translation and rotation error (object frame, mm and degrees) against the measured
+    outcome, the mean measured motion and the error / motion ratio, the fraction of errors
+    within 1σ and 2σ of its std; with the simulator's truth also the error against it and
+    perception's error per push. `poses`: "measured" (perception's), or "true" (the
+    simulator's, of the object's centroid: the same pushes on exact poses, the figure the
+    measured one is compared with)."""
+    sessions = read_sessions(directories, poses)
     models = models if models is not None else load_models()
     rng = np.random.default_rng(seed)
     report: dict[str, Any] = {"protocol": PROTOCOL.format(draws=draws), "priors": PRIORS,
                               "draws": draws, "poses": poses,
                               "models": list(models), "sessions": []}  # fmt: skip
-    overall: dict[str, dict[str, list]] = {m: {"t": [], "r": [], "t_true": [], "r_true": []}
-                                           for m in models}  # fmt: skip
+    keys = ("t", "r", "t_true", "r_true", "z")
+    overall: dict[str, dict[str, list]] = {m: {k: [] for k in keys} for m in models}
     overall_motion: dict[str, list] = {"t": [], "r": []}
     perception_all: dict[str, list] = {"t": [], "r": []}
     for directory, meta, pushes, views in sessions:
-        centroid = _polygon_centroid(meta)
-        errors = {m: {"t": [], "r": [], "t_true": [], "r_true": []} for m in models}
+        centroid = polygon_centroid(meta)
+        errors = {m: {k: [] for k in keys} for m in models}
         motion: dict[str, list] = {"t": [], "r": []}
         perception: dict[str, list] = {"t": [], "r": []}
         for p in pushes if poses == "measured" else []:  # perception's error, per push
@@ -142,32 +214,13 @@ def evaluate_sessions(
                 perception["t"].append(float(np.hypot(*err[:2])))
                 perception["r"].append(abs(_wrap(float(err[2]))))
         for _ in range(draws):
-            order = rng.permutation(len(pushes))
-            prior_ids, test_ids = order[:PRIORS], order[PRIORS:]
-            records = [(pushes[i].before, pushes[i].start, pushes[i].end, pushes[i].after)
-                       for i in prior_ids]  # fmt: skip
-            # as the planner does: one fit per draw, on one view (the first test push's), and
-            # every test push moved into that view's frame
-            reference = pushes[test_ids[0]]
-            view = views[reference.view]
-            priors = express_priors(records, reference.before)
-            tests = [pushes[t] for t in test_ids]
-            moved = express_priors([(t.before, t.start, t.end, t.after) for t in tests],
-                                   reference.before)  # fmt: skip
-            centre = view["centre"]  # the predictor's frame is centred on the mask
-            heading = float(reference.before[2])
-            measured = [object_frame(measured_outcome(t), float(t.before[2])) for t in tests]
-            truths = [true_outcome(t, centroid) if centroid is not None else None for t in tests]
-            for m in measured:
-                motion["t"].append(float(np.hypot(*m[:2])))
-                motion["r"].append(abs(float(m[2])))
-            for name, model in models.items():
-                model.set_object(view["mask_topdown"], view["metres_per_pixel"],
-                                 priors["starts"] - centre, priors["ends"] - centre,
-                                 priors["outcomes"])  # fmt: skip
-                means, _ = model.predict(moved["starts"] - centre, moved["ends"] - centre)
-                for mean, m, truth, t in zip(means, measured, truths, tests, strict=True):
-                    predicted = object_frame(mean, heading)
+            draw = draw_predictions(pushes, views, centroid, models, rng)
+            motion["t"] += [float(v) for v in np.hypot(draw.measured[:, 0], draw.measured[:, 1])]
+            motion["r"] += [abs(float(v)) for v in draw.measured[:, 2]]
+            for name in models:
+                for mean, m, truth, t in zip(draw.means[name], draw.measured, draw.truths,
+                                             draw.tests, strict=True):  # fmt: skip
+                    predicted = object_frame(mean, draw.heading)
                     e = predicted - m
                     errors[name]["t"].append(float(np.hypot(*e[:2])))
                     errors[name]["r"].append(abs(_wrap(float(e[2]))))
@@ -175,6 +228,9 @@ def evaluate_sessions(
                         e = predicted - object_frame(truth, float(t.before[2]))
                         errors[name]["t_true"].append(float(np.hypot(*e[:2])))
                         errors[name]["r_true"].append(abs(_wrap(float(e[2]))))
+                std = draw.stds[name]
+                if np.isfinite(std).all():
+                    errors[name]["z"] += list(np.abs(draw.errors_in_axes(name)) / std)
             if bar is not None:
                 bar.update(1)
         report["sessions"].append({"session": str(directory),
@@ -212,6 +268,10 @@ def _summary(errors: dict[str, dict[str, list]], motion: dict[str, list],
         t, r = float(np.mean(e["t"])) * 1000, math.degrees(float(np.mean(e["r"])))
         row: dict[str, Any] = {"translation_mm": t, "rotation_deg": r,
                                "translation_ratio": t / move_t, "rotation_ratio": r / move_r}
+        if e["z"]:
+            z = np.asarray(e["z"])
+            row["within_1sigma"], row["within_2sigma"] = float(np.mean(z <= 1)), float(
+                np.mean(z <= 2))
         if e["t_true"]:
             row["vs_truth_translation_mm"] = float(np.mean(e["t_true"])) * 1000
             row["vs_truth_rotation_deg"] = math.degrees(float(np.mean(e["r_true"])))
@@ -231,7 +291,7 @@ def _on_true_poses(directory: Path, meta: dict[str, Any], pushes: list[SessionPu
                    ) -> list[SessionPush]:
     """The pushes with the simulator's true poses of the object's centroid for perception's;
     refused for a session without them."""
-    centroid = _polygon_centroid(meta)
+    centroid = polygon_centroid(meta)
     if centroid is None or any(p.true_before is None for p in pushes):
         raise InvalidInputError(f"{directory}: no simulator's truth recorded (--poses true is "
                                 "for the simulated rig's sessions)")  # fmt: skip
@@ -243,7 +303,7 @@ def _on_true_poses(directory: Path, meta: dict[str, Any], pushes: list[SessionPu
             for p in pushes]
 
 
-def _polygon_centroid(meta: dict[str, Any]) -> np.ndarray | None:
+def polygon_centroid(meta: dict[str, Any]) -> np.ndarray | None:
     """The simulated object's centroid in its polygon's frame (the simulator's poses are of that
     frame), from the session's rig config; None for a real rig or an unreadable config."""
     config = meta.get("config")
@@ -275,12 +335,15 @@ def markdown_table(report: dict[str, Any]) -> str:
              f"{len(report['sessions'])} sessions, {o['tests']} test pushes; mean motion "
              f"{o['motion_mm']:.2f} mm / {o['motion_deg']:.2f}°", "",
              "| model | translation error (mm) | rotation error (°) | ratio (t) | ratio (r) "
-             "| vs truth (mm / °) |", "|---|---|---|---|---|---|"]  # fmt: skip
+             "| within 1σ / 2σ | vs truth (mm / °) |", "|---|---|---|---|---|---|---|"]  # fmt: skip
     for name, row in o["models"].items():
         truth = (f"{row['vs_truth_translation_mm']:.2f} / {row['vs_truth_rotation_deg']:.2f}"
                  if "vs_truth_translation_mm" in row else "")  # fmt: skip
+        within = (f"{row['within_1sigma']:.2f} / {row['within_2sigma']:.2f}"
+                  if "within_1sigma" in row else "–")  # fmt: skip
         lines.append(f"| {name} | {row['translation_mm']:.2f} | {row['rotation_deg']:.2f} | "
-                     f"{row['translation_ratio']:.1%} | {row['rotation_ratio']:.1%} | {truth} |")
+                     f"{row['translation_ratio']:.1%} | {row['rotation_ratio']:.1%} | {within} "
+                     f"| {truth} |")  # fmt: skip
     if "perception_error" in o:
         p = o["perception_error"]
         lines += ["", f"Perception's error per push (measured vs true pose change, {p['pushes']} "

@@ -10,14 +10,23 @@ from pushbot.errors import CheckpointError
 from pushbot.model.predictors import PHYSICS, PhysicsPredictor
 
 
-def load_predictor(model: str | None = None, checkpoint: Path | None = None) -> Any:
+def load_predictor(
+    model: str | None = None, checkpoint: Path | None = None, model_std: Path | None = None
+) -> Any:
     """``physics`` (no checkpoint; the default when neither is given: docs/model.md says why),
-    or the network in ``checkpoint`` (with a ``model`` name and no checkpoint, the shipped one);
-    a ``model`` name other than the checkpoint's is refused in one line."""
+    with the std constants of ``model_std`` (`calibrate model-std`) where given, or the network
+    in ``checkpoint`` (with a ``model`` name and no checkpoint, the shipped one); a ``model``
+    name other than the checkpoint's is refused in one line."""
     if model == PHYSICS or (model is None and checkpoint is None):
         if checkpoint is not None:
             raise InvalidInputError("the physics model takes no checkpoint; drop --checkpoint")
-        return PhysicsPredictor()
+        if model_std is None:
+            return PhysicsPredictor()
+        from pushbot.model.std_calibration import read
+
+        return PhysicsPredictor(read(model_std))
+    if model_std is not None:
+        raise InvalidInputError("--model-std is the physics model's; a network has its own std")
     # torch loads only for a network
     from pushbot.model.affordance import AffordancePredictor
     from pushbot.model.catalogue import TRAINABLE_SUMMARIES

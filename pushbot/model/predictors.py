@@ -16,7 +16,13 @@ import numpy as np
 
 from calibration.outline import mask_contour
 from hardware.errors import InvalidInputError
-from pushbot.model.physics import MechanicsFit, fit_mechanics, predict_mechanics
+from pushbot.model.physics import (
+    CALIBRATION,
+    MechanicsFit,
+    StdCalibration,
+    fit_mechanics,
+    predict_mechanics,
+)
 from pushbot.model.representation import mask_centroid
 
 PHYSICS = "physics"
@@ -50,8 +56,9 @@ class PhysicsPredictor:
     name = PHYSICS
     has_uncertainty = True
 
-    def __init__(self) -> None:
+    def __init__(self, calibration: StdCalibration = CALIBRATION) -> None:
         self.fit: MechanicsFit | None = None
+        self.calibration = calibration
         self._centre = np.zeros(2)
 
     def set_object(
@@ -75,7 +82,8 @@ class PhysicsPredictor:
         if self.fit is None:
             raise InvalidInputError("set_object() must be called before predict()")
         return predict_mechanics(self.fit, np.asarray(starts, float) - self._centre,
-                                 np.asarray(ends, float) - self._centre)  # fmt: skip
+                                 np.asarray(ends, float) - self._centre,
+                                 self.calibration)  # fmt: skip
 
     def identified(self) -> dict[str, Any] | None:
         """The fitted parameters; the pressure centre in the predictor's frame (m)."""

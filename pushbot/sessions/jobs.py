@@ -108,15 +108,17 @@ def trial_job(
     seed: int = 0,
     model: str | None = None,
     nominal_mount: bool = False,
+    model_std: Path | None = None,
 ) -> dict[str, Any]:
-    """A recorded planning trial in `out` from the priors in `priors_dir`; its result."""
+    """A recorded planning trial in `out` from the priors in `priors_dir`; its result
+    (`model_std`: the physics model's std constants, from `calibrate model-std`)."""
     from pushbot.model.loader import load_predictor
     from pushbot.planning.planner import DEFAULT_CONFIG
 
     rig_config = load_rig_config(config)
     meta = session_meta(rig_config, nominal_mount)
     priors = open_priors(priors_dir)
-    predictor = load_predictor(model, checkpoint)  # a bad file or name: nothing made yet
+    predictor = load_predictor(model, checkpoint, model_std)  # a bad file: nothing made yet
     prepare_session(out, "trial", resume)
     settings = replace(DEFAULT_CONFIG, max_steps=max_steps, threshold_m=threshold)
     with recorded_rig(rig_config, out, "trial", max_steps, "trial pushes") as (
