@@ -8,7 +8,7 @@ import glob
 from pathlib import Path
 
 from hardware.errors import InvalidInputError
-from pushbot.cli.common import Formatter, Subparsers, add_group, check_positive, output_file
+from pushbot.cli.common import Formatter, Subparsers, add_group, check_positive, output_file_in_run
 from pushbot_base.files import strict_json
 
 
@@ -87,7 +87,8 @@ def register(groups: Subparsers) -> None:
         "--out calib/model-std.json",
     )
     std.add_argument("--sessions", type=Path, nargs="+", required=True, metavar="DIR")
-    std.add_argument("--out", type=output_file, required=True, help="the std file (JSON) to write")
+    std.add_argument("--out", type=output_file_in_run, required=True,
+                     help="the std file (JSON) to write")
     std.add_argument("--draws", type=int, default=5, help="draws of the priors per session")
     std.add_argument("--seed", type=int, default=0)
     std.add_argument("--json", action="store_true", help="print the report as JSON")

@@ -12,6 +12,7 @@ from pushbot.cli.common import (
     Subparsers,
     check_pushes,
     check_seed,
+    output_dir,
     output_file,
     table_point,
     write_json,
@@ -109,6 +110,25 @@ def register(groups: Subparsers) -> None:
                         "machine only)")  # fmt: skip
     review.set_defaults(run=_review)
 
+    export = groups.add_parser(
+        "export",
+        help="recorded sessions as a LeRobot-layout dataset (Parquet + JSON)",
+        formatter_class=Formatter,
+        description="One episode a session, one frame a push: the colour and depth views before "
+        "it (PNG images in the row), the top-down mask, the object's pose before and after, the "
+        "action (pusher start and end), the outcome in the object's frame, the simulator's true "
+        "poses where recorded. LeRobot's v2.1 layout (meta/info.json, episodes.jsonl, "
+        "tasks.jsonl, data/chunk-000/episode_000000.parquet); docs/export.md gives the schema. "
+        "--out must be new or empty.",
+        epilog="example:\n  pushbot export runs/session1 runs/session2 --format lerobot --out "
+        "exports/lab-pushes",
+    )
+    export.add_argument("sessions", type=Path, nargs="+", metavar="SESSION")
+    export.add_argument("--format", choices=("lerobot",), default="lerobot")
+    export.add_argument("--out", type=output_dir, required=True, help="the dataset directory")
+    export.add_argument("--no-progress", action="store_true")
+    export.set_defaults(run=_export)
+
 
 def _advice(out: Path, resume: bool) -> str:
     """How an interrupted session continues: once its directory holds it, only with --resume
@@ -182,3 +202,17 @@ def _review(args: argparse.Namespace) -> int:
             print(f"{len(rows)} pushes in {args.recording}")
         return 0
     return open_viewer(args.recording, args.web, args.port, args.host)
+
+
+def _export(args: argparse.Namespace) -> int:
+    from pushbot.sessions.export import export_sessions
+    from pushbot_base.progress import progress_bar
+
+    bar = progress_bar(total=len(args.sessions), desc="sessions", enabled=not args.no_progress)
+    try:
+        info = export_sessions(args.sessions, args.out, args.format, bar)
+    finally:
+        bar.close()
+    print(f"{args.out}: {info['total_episodes']} episodes, {info['total_frames']} frames "
+          f"({args.format} layout {info['codebase_version']})")  # fmt: skip
+    return 0

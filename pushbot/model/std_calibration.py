@@ -67,6 +67,7 @@ def write(path: Path, calibration: StdCalibration, about: dict[str, Any]) -> Non
     document = {"format": FORMAT, "residual": list(calibration.residual),
                 "relative": list(calibration.relative), "floor": list(calibration.floor),
                 **about}  # fmt: skip
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, strict_json(document))
 
 

@@ -118,15 +118,21 @@ def _push(merged: dict[str, Any], kind: str) -> SessionPush:
     )  # fmt: skip
 
 
-def load_view(directory: Path, relative: str) -> dict[str, np.ndarray]:
-    """A view's top-down mask, its centre (table frame) and the grid's metres per pixel;
-    refused in one line when unreadable."""
+def load_view(directory: Path, relative: str, images: bool = False) -> dict[str, np.ndarray]:
+    """A view's top-down mask, its centre (table frame) and the grid's metres per pixel, and
+    with `images` its colour (H, W, 3 uint8) and depth (H, W metres) images; refused in one
+    line when unreadable."""
     path = directory / relative
     try:
         with np.load(path) as data:
             mask, centre = np.asarray(data["mask_topdown"]), np.asarray(data["centre"], float)
-    except (OSError, KeyError, ValueError) as exc:
+            extra = {}
+            if images:
+                extra = {"colour": np.asarray(data["colour"], np.uint8),
+                         "depth": np.asarray(data["depth"], np.float32)}  # fmt: skip
+    except (OSError, KeyError, ValueError, EOFError) as exc:
         raise InvalidInputError(f"{path}: unreadable view ({exc})") from None
     from pushbot_base.topdown import METRES_PER_PIXEL
 
-    return {"mask_topdown": mask, "centre": centre, "metres_per_pixel": METRES_PER_PIXEL}
+    return {"mask_topdown": mask, "centre": centre, "metres_per_pixel": METRES_PER_PIXEL,
+            **extra}  # fmt: skip
