@@ -10,6 +10,7 @@ changes no more than the push turned it.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -120,8 +121,14 @@ class RotationTracker:
         self.reference, self.reference_theta = reference.copy(), float(reference_theta)
         self.theta = float(theta)
 
-    def update(self, mask: np.ndarray, principal_theta: float) -> float:
-        """θ for `mask`: its principal axis the first time, registered to the first mask after."""
+    def update(
+        self, mask: np.ndarray, principal_theta: float,
+        prefer: Callable[[float], float] | None = None,
+    ) -> float:  # fmt: skip
+        """θ for `mask`: its principal axis the first time, registered to the first mask after.
+        Among rotations that fit equally well (a symmetric shape), the one `prefer` scores
+        lowest (for example, how far the pushed point of the object would be from where the
+        pusher ended), else the one nearest the previous θ."""
         if self.reference is None or self.theta is None:
             self.reference, self.reference_theta = mask.copy(), principal_theta
             self.theta = principal_theta
@@ -131,7 +138,8 @@ class RotationTracker:
         for delta, overlap in rotation_candidates(self.reference, mask):
             theta = self.reference_theta + delta
             theta += 2 * math.pi * round((previous - theta) / (2 * math.pi))  # nearest turn
-            options.append((abs(theta - previous), theta, overlap))
+            score = abs(theta - previous) if prefer is None else prefer(theta)
+            options.append((score, theta, overlap))
         _, theta, overlap = min(options)
         if overlap < MIN_OVERLAP:
             raise InvalidInputError(

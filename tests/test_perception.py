@@ -303,6 +303,25 @@ def test_rotation_is_tracked_continuously_through_half_turns():
     assert math.degrees(tracked) > 200  # not folded back into [-90°, 90°)
 
 
+def test_a_symmetric_turn_is_told_apart_by_where_the_pusher_left_the_object():
+    """A cross turned 60° looks like one turned -30°: nearest the previous θ says -30°; the
+    pushed point of the object, which must end beside the pusher, says 60°."""
+    cross = get_shape("cross_12").vertices
+    tracker = RotationTracker()
+    tracker.update(rasterize_polygon(cross, 0.003, 224), 0.0)
+    contact = np.array([0.06, 0.0])  # the tip of the +x arm, pushed
+    turned = rasterize_polygon(cross @ rotation_matrix(math.radians(60)).T, 0.003, 224)
+    nearest = RotationTracker()
+    nearest.update(rasterize_polygon(cross, 0.003, 224), 0.0)
+    assert math.degrees(nearest.update(turned, 0.0)) == pytest.approx(-30, abs=1.5)
+    end = rotation_matrix(math.radians(60)) @ contact  # where the arm's tip went
+
+    def distance(theta: float) -> float:
+        return float(np.linalg.norm(rotation_matrix(theta) @ contact - end))
+
+    assert math.degrees(tracker.update(turned, 0.0, distance)) == pytest.approx(60, abs=1.5)
+
+
 def timed_calls(monkeypatch: pytest.MonkeyPatch, module: object, name: str) -> list[tuple]:
     """Wrap `module.name` so that each call's (args, kwargs, seconds) is appended to the list
     returned."""

@@ -114,6 +114,21 @@ def test_a_trial_from_a_session_reaches_its_target_and_is_reviewable(
     predicted = np.array([[r["predicted_dx"], r["predicted_dy"]] for r in plan_rows])
     measured = np.array([[r["measured_dx"], r["measured_dy"]] for r in plan_rows])
     assert np.all(np.linalg.norm(predicted - measured, axis=1) < 0.02)  # the model, roughly right
+    # how well it predicted, push by push: arrows and each push's error in the recording
+    from rerun.chunk import RrdReader
+
+    store = RrdReader(report["recording"]).store()
+    entities = {str(c.entity_path): c for c in store.stream()}
+    assert "/world/prediction/predicted" in entities and "/world/prediction/measured" in entities
+    logged = []
+    for chunk in store.stream():
+        if str(chunk.entity_path) == "/prediction/error_mm":
+            batch = chunk.to_record_batch()
+            column = next(n for n in batch.schema.names if n.endswith("scalars"))
+            logged += [v[0] for v in batch.column(column).to_pylist()]
+    expected = [np.linalg.norm(np.asarray(s["predicted"][:2]) - (np.asarray(s["after_pose"][:2])
+                - np.asarray(s["before_pose"][:2]))) * 1000 for s in steps]  # fmt: skip
+    assert sorted(logged) == pytest.approx(sorted(expected), abs=1e-3)
 
 
 @pytest.mark.slow

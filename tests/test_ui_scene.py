@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 from support import free_port
 
 from pushbot.model.loader import load_predictor
@@ -46,3 +47,26 @@ def test_the_scene_marks_the_identified_pressure_centre_on_the_object():
     finally:
         stop_server(server)
         table.close()
+
+
+def test_the_scene_shows_each_push_predicted_against_measured_and_the_running_error():
+    from pushbot.sessions.display import PredictionTally
+
+    server = make_server("127.0.0.1", free_port())
+    try:
+        scene = Scene(server, load_rig_config(ROOT / "configs" / "sim.yaml").safety)
+        tally = PredictionTally()
+        prior = {"kind": "prior", "before_pose": [0.4, 0.0, 0.0], "after_pose": [0.42, 0.0, 0.1]}
+        planned = {"kind": "plan", "before_pose": [0.42, 0.0, 0.1],
+                   "after_pose": [0.44, 0.01, 0.2], "predicted": [0.02, 0.013, 0.1 + 0.05]}
+        for record in (prior, planned):
+            scene.add_push(record)
+            tally.add(record)
+        assert scene.executed.points.shape == (2, 2, 3)  # both pushes measured
+        (arrow,) = scene.predicted.points  # one predicted: the planned push's
+        assert np.allclose(arrow[1, :2], [0.44, 0.013])
+        assert tally.translation == [pytest.approx(0.003)]
+        assert tally.text() == ("prediction error: last 3.0 mm / 2.9° · mean 3.0 mm / 2.9° "
+                                "over 1 push")  # fmt: skip
+    finally:
+        stop_server(server)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -74,6 +75,9 @@ class RigTable:
         self.candidates_frame: Any = None
         self.last_xy = np.array(rig.pusher.home_pose.position[:2]) + self.mount[:2, 3]
         self._tracked_xy = self.last_xy.copy()  # where the pushed object was last seen
+        #: The latest push, until the look after it: the object's pose before (x, y, θ), the
+        #: contact point and where the pusher's tip ended (table frame).
+        self._pushed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def choose(self, xy: np.ndarray, join: list[np.ndarray] | tuple = ()) -> None:
         """Push the object at table point `xy` from the next look on, with the pieces at the
@@ -203,10 +207,32 @@ class RigTable:
         self.last_frame, self.last_perception = frame, result
         self.candidates_frame, self.candidates = frame, objects  # the frame first: a watcher
         # reads `candidates`, then its frame
-        theta = self.tracker.update(result.mask_topdown, float(result.pose[2]))
+        theta = self.tracker.update(result.mask_topdown, float(result.pose[2]),
+                                    self._contact_cue(result.pose[:2]))  # fmt: skip
+        self._pushed = None
         self.last_xy = result.pose[:2].copy()
         pose = np.array([result.pose[0], result.pose[1], theta])
         return View(result.mask_topdown, result.centre, pose)
+
+    def _contact_cue(self, centroid: np.ndarray) -> Any:
+        """After a push, a score for each θ the new mask fits (a symmetric object fits several):
+        how far the object's pushed point would then be from where the pusher's tip ended. A
+        turn by a symmetry's angle looks the same in the mask, not at the contact (the cross
+        and the star were tracked 90° and 72° off by the nearest-θ rule alone)."""
+        if self._pushed is None:
+            return None
+        before, contact, end = self._pushed
+        c, s = math.cos(-before[2]), math.sin(-before[2])
+        d = contact - before[:2]
+        on_object = np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+
+        def distance(theta: float) -> float:
+            c, s = math.cos(theta), math.sin(theta)
+            at = centroid + np.array([c * on_object[0] - s * on_object[1],
+                                      s * on_object[0] + c * on_object[1]])  # fmt: skip
+            return float(np.linalg.norm(at - end))
+
+        return distance
 
     def _approach(self, seen: Any) -> float:
         """How high above the table the tool travels to and from a push: above the pushed
@@ -295,3 +321,6 @@ class RigTable:
             travel_speed=self.rig.pusher.travel_speed,
         )
         self.rig.pusher.push(command)
+        if self.tracker.theta is not None:
+            before = np.r_[self._tracked_xy, self.tracker.theta]
+            self._pushed = (before, np.asarray(contact, float)[:2].copy(), actions.ends[0].copy())

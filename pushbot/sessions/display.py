@@ -78,3 +78,38 @@ def mechanics_text(m: dict[str, Any]) -> str:
     return (f"μ_c {m['mu_contact']:.2f} ± {m['mu_contact_std']:.2f} · "
             f"c {m['limit_surface_c_m'] * 1000:.0f} ± {m['limit_surface_c_std_m'] * 1000:.0f} mm"
             f" · pressure centre (purple) ± {spread:.0f} mm")  # fmt: skip
+
+
+class PredictionTally:
+    """How well the model predicted the pushes made so far: each push's predicted motion (the
+    record's `predicted`, table axes, made before the push) against the measured one, and the
+    running mean (shown in the UI and logged into the recording)."""
+
+    def __init__(self) -> None:
+        self.translation: list[float] = []  # m
+        self.rotation: list[float] = []  # rad
+
+    def add(self, record: dict[str, Any]) -> tuple[float, float] | None:
+        """The push's (translation m, rotation rad) error, tallied; None without a prediction
+        (a prior push) or without an outcome (an interrupted one)."""
+        if "predicted" not in record or record.get("interrupted"):
+            return None
+        before = np.asarray(record["before_pose"], float)
+        after = np.asarray(record["after_pose"], float)
+        predicted = np.asarray(record["predicted"], float)
+        t = float(np.linalg.norm(predicted[:2] - (after[:2] - before[:2])))
+        turn = float(after[2] - before[2] - predicted[2])
+        r = abs((turn + np.pi) % (2 * np.pi) - np.pi)
+        self.translation.append(t)
+        self.rotation.append(r)
+        return t, r
+
+    def text(self) -> str:
+        """'prediction: last ... · mean ... over N pushes' (mm, degrees)."""
+        if not self.translation:
+            return "prediction: no planned push yet"
+        n = len(self.translation)
+        last = f"{self.translation[-1] * 1000:.1f} mm / {np.degrees(self.rotation[-1]):.1f}°"
+        mean = (f"{np.mean(self.translation) * 1000:.1f} mm / "
+                f"{np.degrees(np.mean(self.rotation)):.1f}°")  # fmt: skip
+        return f"prediction error: last {last} · mean {mean} over {n} push{'es' * (n != 1)}"

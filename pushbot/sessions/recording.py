@@ -24,7 +24,13 @@ import numpy as np
 
 from hardware.errors import InvalidInputError
 from pushbot.planning.trial import Trial, View
-from pushbot.sessions.display import colours, map_geometry, mechanics_text, outline
+from pushbot.sessions.display import (
+    PredictionTally,
+    colours,
+    map_geometry,
+    mechanics_text,
+    outline,
+)
 from pushbot.sessions.log import SessionLog
 from pushbot.sessions.observers import Look, Observer
 
@@ -54,6 +60,7 @@ def blueprint() -> Any:
                         origin="/distance_to_target_mm", name="distance to target (mm)"
                     ),
                     rrb.TimeSeriesView(origin="/cost", name="cost of the chosen push"),
+                    rrb.TimeSeriesView(origin="/prediction", name="prediction error (mm, °)"),
                 ),
                 rrb.TextLogView(origin="/log", name="log"),
             ),
@@ -83,6 +90,10 @@ class Recorder(Observer):
             centre, size = [0.4, 0.0], [0.6, 0.7]
         self.offset = 0  # trial pushes follow the prior pushes on the timeline
         self.tool_path: list[np.ndarray] = []
+        #: the planned pushes' predicted vs measured motion, and their errors (a trial's)
+        self.tally = PredictionTally()
+        self._arrows: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {
+            "measured": [], "predicted": []}  # fmt: skip
         # masks: the background clear, the object a translucent orange over the camera image
         self.rec.log(
             "/",
@@ -232,6 +243,29 @@ class Recorder(Observer):
             "world/actions/executed",
             rr.Arrows3D(origins=[start], vectors=[end - start], colors=[[0, 200, 0]], radii=0.002),
         )
+        self._log_prediction(record, before, after)
+
+    def _log_prediction(self, record: dict[str, Any], before: np.ndarray,
+                        after: np.ndarray) -> None:  # fmt: skip
+        """A planned push's predicted motion next to the measured one (every push so far, as
+        arrows from where the object was), its error and the running mean."""
+        errors = self.tally.add(record)
+        if errors is None:
+            return
+        rr, z = self.rr, self.table_z + 0.006
+        origin = np.r_[before[:2], z]
+        self._arrows["measured"].append((origin, np.r_[after[:2] - before[:2], 0.0]))
+        self._arrows["predicted"].append((origin, np.r_[np.asarray(record["predicted"][:2]), 0.0]))
+        for name, colour in (("measured", [0, 190, 0]), ("predicted", [255, 160, 0])):
+            origins, vectors = zip(*self._arrows[name], strict=True)
+            arrows = rr.Arrows3D(origins=list(origins), vectors=list(vectors), colors=[colour],
+                                 radii=0.0015)  # fmt: skip
+            self.rec.log(f"world/prediction/{name}", arrows)
+        self.rec.log("prediction/error_mm", rr.Scalars([errors[0] * 1000]))
+        self.rec.log("prediction/error_deg", rr.Scalars([math.degrees(errors[1])]))
+        self.rec.log("prediction/mean_error_mm",
+                     rr.Scalars([float(np.mean(self.tally.translation)) * 1000]))  # fmt: skip
+        self.rec.log("log", rr.TextLog(self.tally.text()))
 
     def on_message(self, text: str) -> None:
         self.rec.log("log", self.rr.TextLog(text))

@@ -14,7 +14,7 @@ import numpy as np
 import viser
 
 from pushbot.planning.trial import PlannedPush, Trial
-from pushbot.sessions.display import outline
+from pushbot.sessions.display import PredictionTally, outline
 from pushbot.sessions.observers import Look, Observer
 from pushbot.sessions.operator import Operator
 from pushbot.ui.camera import CameraView
@@ -38,6 +38,7 @@ class WebUI(Observer):
         self.camera = CameraView(server, order=2.5)  # below the status, above the session
         self.scene.on_pick(self._set_target, self._clicked, self._join_clicked)
         self._candidates: Any = None  # the table's objects last drawn
+        self.tally = PredictionTally()  # the current trial's predicted vs measured pushes
         uncertainty = self.panel.uncertainty
         uncertainty.on_update(lambda _: self.scene.show_uncertainty(bool(uncertainty.value)))
         self._poller = Poller(self._refresh, POLL_S, name="pushbot-ui-poll")
@@ -107,6 +108,8 @@ class WebUI(Observer):
         self.panel.show_progress(record["index"] + 1)
 
     def on_map(self, trial: Trial) -> None:
+        self.tally = PredictionTally()  # a new trial: its own tally
+        self.panel.prediction.content = self.tally.text()
         self.scene.place_target(trial.target)
         self.camera.show_target(trial.target)
 
@@ -116,6 +119,8 @@ class WebUI(Observer):
 
     def on_push(self, record: dict[str, Any], trial: Trial | None) -> None:
         self.scene.add_push(record)
+        if self.tally.add(record) is not None:
+            self.panel.prediction.content = self.tally.text()
 
     def on_message(self, text: str) -> None:
         self.panel.say(text)

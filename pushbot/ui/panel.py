@@ -52,6 +52,9 @@ class Panel:
             self.uncertainty: viser.GuiCheckboxHandle = gui.add_checkbox(
                 "Heatmap: uncertainty", False
             )
+            #: how well the model predicted the planned pushes made (predicted vs measured)
+            self.prediction: viser.GuiMarkdownHandle = gui.add_markdown(
+                "prediction: no planned push yet")
         with gui.add_folder("Log", order=4):
             self.log: viser.GuiMarkdownHandle = gui.add_markdown("")
         self._wire()

@@ -84,12 +84,16 @@ class Scene:
             "/actions/next", np.zeros((1, 2, 3)), colors=(255, 0, 0),
             shaft_radius=0.002, head_radius=0.005, head_length=0.01,
         )  # fmt: skip
-        self.executed: viser.LineSegmentsHandle = scene.add_line_segments(
-            "/history/measured", np.zeros((1, 2, 3)), colors=(0, 190, 0), thickness=0.003
-        )
-        self.predicted: viser.LineSegmentsHandle = scene.add_line_segments(
-            "/history/predicted", np.zeros((1, 2, 3)), colors=(255, 160, 0), thickness=0.003
-        )
+        # each push made: the measured motion (green) and, for a planned one, the predicted
+        # (orange), as arrows from where the object was
+        self.executed: viser.ArrowsHandle = scene.add_arrows(
+            "/history/measured", np.zeros((1, 2, 3)), colors=(0, 190, 0),
+            shaft_radius=0.0012, head_radius=0.003, head_length=0.006,
+        )  # fmt: skip
+        self.predicted: viser.ArrowsHandle = scene.add_arrows(
+            "/history/predicted", np.zeros((1, 2, 3)), colors=(255, 160, 0),
+            shaft_radius=0.0012, head_radius=0.003, head_length=0.006,
+        )  # fmt: skip
         self.pressure_centre: viser.IcosphereHandle = scene.add_icosphere(
             "/object/pressure_centre", radius=0.006, color=(160, 0, 200), visible=False
         )
