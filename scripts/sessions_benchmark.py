@@ -2,7 +2,8 @@
 objects x 2 property draws of the dataset's (the first two of `draw_configurations`, seed 0),
 camera noise and mount as in configs/sim.yaml, then `pushbot evaluate prediction --sessions`.
 
-    .venv/bin/python scripts/sessions_benchmark.py --out runs/sessions --workers 2
+    .venv/bin/python scripts/sessions_benchmark.py --out runs/sessions --workers 2 \
+        --report benchmarks
 
 It writes one rig config and one session directory per object and draw under --out; a session
 that is already complete is kept (re-running finishes the rest)."""
@@ -56,6 +57,9 @@ def main() -> int:
     parser.add_argument("--pushes", type=int, default=30)
     parser.add_argument("--draws", type=int, default=2)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--report", type=Path, metavar="DIR",
+                        help="then evaluate them (measured and true poses) into DIR, e.g. "
+                        "benchmarks")  # fmt: skip
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     jobs = [(s.name, d) for s in shapes_with_polygons("planning", [], "planning")
@@ -63,6 +67,14 @@ def main() -> int:
     with ThreadPoolExecutor(args.workers) as pool:
         for line, code in pool.map(lambda j: collect(args.out, *j, args.pushes), jobs):
             print(line if code == 0 else f"{line} (exit {code})", flush=True)
+    if args.report:  # the §5.4 figures on perceived and on exact poses, same draws
+        sessions = [str(args.out / f"{name}-{draw}") for name, draw in jobs]
+        for poses in ("measured", "true"):
+            subprocess.run([sys.executable, "-m", "pushbot.cli", "evaluate", "prediction",
+                            "--sessions", *sessions, "--draws", "5", "--poses", poses,
+                            "--json", str(args.report / f"sessions-prediction-{poses}.json"),
+                            "--markdown", str(args.report / f"sessions-prediction-{poses}.md"),
+                            "--no-progress"], check=True)  # fmt: skip
     return 0
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 
@@ -80,7 +81,9 @@ def _train(args: argparse.Namespace) -> int:
     if int(os.environ.get("RANK", "0")) == 0:
         h = summary["history"]
         nan = float("nan")
+        t, r = h.get("val_translation_mm", nan), h.get("val_rotation_deg", nan)
+        validation = (f"validation {t:.2f} mm, {r:.2f} deg" if math.isfinite(t) else
+                      "no validation (no configuration held out: too few shards)")  # fmt: skip
         print(f"{summary['out']}: {summary['model']}, {summary['epochs_done']} epochs, "
-              f"{summary['seconds']:.0f} s; validation {h.get('val_translation_mm', nan):.2f}"
-              f" mm, {h.get('val_rotation_deg', nan):.2f} deg")  # fmt: skip
+              f"{summary['seconds']:.0f} s; {validation}")  # fmt: skip
     return 0
