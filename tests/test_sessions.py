@@ -294,3 +294,18 @@ def test_a_new_process_that_looked_first_still_continues_the_sessions_frame(tmp_
     left = np.asarray(first_run[-1]["sim_pose_after"])
     assert np.allclose(third["sim_pose_before"], left, atol=1e-3)
     assert 0.01 < np.linalg.norm(placed[:2] - left[:2]) < 0.035
+
+
+def test_a_prior_session_predicts_each_push_from_those_before_it(prior_session):
+    from rerun.chunk import RrdReader
+
+    done, _ = SessionLog(prior_session, {"kind": "priors"}, resume=True).pushes("prior")
+    predicted = [r for r in done if "predicted" in r]
+    assert [r["index"] for r in predicted] == list(range(4, 12))  # from the 5th push on
+    errors = [np.linalg.norm(np.asarray(r["predicted"][:2]) - (np.asarray(r["after_pose"][:2])
+              - np.asarray(r["before_pose"][:2]))) for r in predicted]  # fmt: skip
+    motion = [np.linalg.norm(np.asarray(r["after_pose"][:2]) - np.asarray(r["before_pose"][:2]))
+              for r in predicted]  # fmt: skip
+    assert np.mean(errors) < 0.5 * np.mean(motion)  # the physics model has learnt the object
+    summary = str(RrdReader(str(prior_session / "recording.rrd")).store().summary())
+    assert "/world/prediction/predicted" in summary and "/prediction/error_mm" in summary

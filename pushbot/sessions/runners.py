@@ -220,7 +220,9 @@ def collect_priors_session(
     while valid < pushes and should_continue():
         prior = plan_prior(current.view, np.random.default_rng([seed, index]),
                            table.reach_box(), table.blocked)  # fmt: skip
-        started = _start(log, table, PRIOR, index, current, current_path, prior)
+        guess = _predict_prior(log, current, prior)
+        started = _start(log, table, PRIOR, index, current, current_path, prior,
+                         **({} if guess is None else {"predicted": guess}))  # fmt: skip
         try:
             table.push(prior.contact, prior.normal, prior.angle, PUSH_LENGTH_M)
             current = look(table)
@@ -235,6 +237,32 @@ def collect_priors_session(
         index += 1
         valid += 1
     return log
+
+
+#: From this many prior pushes on, each next one is predicted before it is made (the physics
+#: model fitted to those so far): the session shows how well the object is being learnt.
+PREDICT_PRIORS_FROM = 4
+
+
+def _predict_prior(log: SessionLog, current: Look, prior: Any) -> list[float] | None:
+    """The physics model's prediction of the next prior push (table axes: dx, dy, dθ) from
+    the session's pushes so far; None with too few, or priors that identify nothing yet."""
+    from pushbot.model.predictors import PhysicsPredictor
+    from pushbot_base.topdown import METRES_PER_PIXEL
+
+    done, _ = log.pushes(PRIOR)
+    if sum(not r.get("interrupted") for r in done) < PREDICT_PRIORS_FROM:
+        return None
+    priors = session_priors(log, current.view.pose)
+    centre = np.asarray(current.view.centre, float)
+    model = PhysicsPredictor()
+    try:
+        model.set_object(current.view.mask, METRES_PER_PIXEL, priors["starts"] - centre,
+                         priors["ends"] - centre, priors["outcomes"])  # fmt: skip
+    except InvalidInputError:  # e.g. every push so far at one point: nothing to fit yet
+        return None
+    mean, _ = model.predict((prior.start - centre)[None], (prior.end - centre)[None])
+    return [float(v) for v in mean[0]]
 
 
 def session_priors(log: SessionLog, reference: np.ndarray) -> dict[str, np.ndarray]:

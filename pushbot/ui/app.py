@@ -38,7 +38,8 @@ class WebUI(Observer):
         self.camera = CameraView(server, order=2.5)  # below the status, above the session
         self.scene.on_pick(self._set_target, self._clicked, self._join_clicked)
         self._candidates: Any = None  # the table's objects last drawn
-        self.tally = PredictionTally()  # the current trial's predicted vs measured pushes
+        #: the current session's or trial's predicted vs measured pushes
+        self.tally, self._tally_kind = PredictionTally(), None
         uncertainty = self.panel.uncertainty
         uncertainty.on_update(lambda _: self.scene.show_uncertainty(bool(uncertainty.value)))
         self._poller = Poller(self._refresh, POLL_S, name="pushbot-ui-poll")
@@ -108,7 +109,7 @@ class WebUI(Observer):
         self.panel.show_progress(record["index"] + 1)
 
     def on_map(self, trial: Trial) -> None:
-        self.tally = PredictionTally()  # a new trial: its own tally
+        self.tally, self._tally_kind = PredictionTally(), "plan"  # a new trial: its own tally
         self.panel.prediction.content = self.tally.text()
         self.scene.place_target(trial.target)
         self.camera.show_target(trial.target)
@@ -119,8 +120,11 @@ class WebUI(Observer):
 
     def on_push(self, record: dict[str, Any], trial: Trial | None) -> None:
         self.scene.add_push(record)
+        if record.get("kind") != self._tally_kind:  # priors, then a trial: each its own tally
+            self.tally, self._tally_kind = PredictionTally(), record.get("kind")
         if self.tally.add(record) is not None:
-            self.panel.prediction.content = self.tally.text()
+            what = "trial" if record.get("kind") == "plan" else "priors (from those before)"
+            self.panel.prediction.content = f"{what}: {self.tally.text()}"
 
     def on_message(self, text: str) -> None:
         self.panel.say(text)
