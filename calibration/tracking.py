@@ -19,6 +19,8 @@ from hardware.errors import InvalidInputError
 
 #: Rotations whose overlap is within this of the best count as equally good (symmetry).
 TIE = 0.03
+#: ... and within this when a cue beside the mask chooses among them (`update(prefer=)`).
+CUE_TIE = 0.06
 COARSE_STEP_DEG = 2.0
 SMOOTHING_PX = 1.0
 #: Below this overlap the new mask is not the tracked object (or perception failed).
@@ -43,10 +45,12 @@ def _overlap(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.minimum(a, b).sum() / max(np.maximum(a, b).sum(), 1e-9))
 
 
-def rotation_candidates(previous: np.ndarray, current: np.ndarray) -> list[tuple[float, float]]:
+def rotation_candidates(
+    previous: np.ndarray, current: np.ndarray, tie: float = TIE
+) -> list[tuple[float, float]]:
     """Rotations Δ (radians, counter-clockwise in the table frame) taking `previous` onto
     `current` about their centroids, with their overlap (IoU of the registered masks): the
-    best, and any others within TIE of it (symmetries)."""
+    best, and any others within `tie` of it (symmetries)."""
     if not previous.any() or not current.any():
         raise ValueError("both masks must contain the object")
     radius = max(_radius(previous), _radius(current))
@@ -73,7 +77,7 @@ def rotation_candidates(previous: np.ndarray, current: np.ndarray) -> list[tuple
     best = scores.max()
     # every well-fitting basin, refined; then the smallest rotation among the best
     candidates = []
-    for d in coarse[scores >= best - 2 * TIE]:
+    for d in coarse[scores >= best - 2 * tie]:
         fine = np.arange(d - COARSE_STEP_DEG, d + COARSE_STEP_DEG + 1e-9, FINE_STEP_DEG)
         fine_scores = [score(f) for f in fine]
         k = int(np.argmax(fine_scores))
@@ -93,7 +97,7 @@ def rotation_candidates(previous: np.ndarray, current: np.ndarray) -> list[tuple
         if all(abs((d - e + 180.0) % 360.0 - 180.0) > 2 * COARSE_STEP_DEG for e, _ in distinct):
             distinct.append((d, s))
     top = distinct[0][1]
-    return [(math.radians(d), s) for d, s in distinct if s >= top - TIE]
+    return [(math.radians(d), s) for d, s in distinct if s >= top - tie]
 
 
 def rotation_between(previous: np.ndarray, current: np.ndarray) -> tuple[float, float]:
@@ -135,7 +139,11 @@ class RotationTracker:
             return self.theta
         previous = self.theta
         options = []
-        for delta, overlap in rotation_candidates(self.reference, mask):
+        # with a cue, rotations twice as far below the best still count: the mask seen at the
+        # reference's own angle matches it best by its pixels alone (a cross turned by 90°:
+        # 0.959 against the unturned 0.992)
+        tie = TIE if prefer is None else CUE_TIE
+        for delta, overlap in rotation_candidates(self.reference, mask, tie):
             theta = self.reference_theta + delta
             theta += 2 * math.pi * round((previous - theta) / (2 * math.pi))  # nearest turn
             score = abs(theta - previous) if prefer is None else prefer(theta)

@@ -78,6 +78,7 @@ class RigTable:
         #: The latest push, until the look after it: the object's pose before (x, y, θ), the
         #: contact point and where the pusher's tip ended (table frame).
         self._pushed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.last_pose: np.ndarray | None = None  # the pushed object's, at the latest look
 
     def choose(self, xy: np.ndarray, join: list[np.ndarray] | tuple = ()) -> None:
         """Push the object at table point `xy` from the next look on, with the pieces at the
@@ -88,6 +89,7 @@ class RigTable:
         self.join_xy = [np.asarray(p, dtype=float)[:2].copy() for p in join]
         self.parts_xy = []
         self.tracker = RotationTracker()
+        self.last_pose, self._pushed = None, None
         self.frame = None  # no session's θ frame any more: a session restores its own
         self.last_xy = self.chosen_xy.copy()
 
@@ -212,6 +214,7 @@ class RigTable:
         self._pushed = None
         self.last_xy = result.pose[:2].copy()
         pose = np.array([result.pose[0], result.pose[1], theta])
+        self.last_pose = pose
         return View(result.mask_topdown, result.centre, pose)
 
     def _contact_cue(self, centroid: np.ndarray) -> Any:
@@ -321,6 +324,6 @@ class RigTable:
             travel_speed=self.rig.pusher.travel_speed,
         )
         self.rig.pusher.push(command)
-        if self.tracker.theta is not None:
-            before = np.r_[self._tracked_xy, self.tracker.theta]
-            self._pushed = (before, np.asarray(contact, float)[:2].copy(), actions.ends[0].copy())
+        if self.last_pose is not None:
+            self._pushed = (self.last_pose.copy(), np.asarray(contact, float)[:2].copy(),
+                            actions.ends[0].copy())  # fmt: skip
