@@ -76,7 +76,7 @@ def rotation_candidates(
     scores = np.array([score(d) for d in coarse])
     best = scores.max()
     # every well-fitting basin, refined; then the smallest rotation among the best
-    candidates = []
+    candidates, slopes = [], []
     for d in coarse[scores >= best - 2 * tie]:
         fine = np.arange(d - COARSE_STEP_DEG, d + COARSE_STEP_DEG + 1e-9, FINE_STEP_DEG)
         fine_scores = [score(f) for f in fine]
@@ -87,8 +87,9 @@ def rotation_candidates(
             curvature = left - 2 * peak + right
             offset = 0.5 * (left - right) / curvature if curvature < 0 else 0.0
             candidates.append((float(fine[k] + offset * FINE_STEP_DEG), peak))
-        else:
-            candidates.append((float(fine[k]), fine_scores[k]))
+        else:  # the window's edge: on the slope of a peak that a neighbouring start finds
+            slopes.append((float(fine[k]), fine_scores[k]))
+    candidates = candidates or slopes
     # scores made comparable across angles, then one per basin (neighbouring coarse starts
     # refine to the same rotation)
     candidates = [(d, s + interpolation_loss(d)) for d, s in candidates]
