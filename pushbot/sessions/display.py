@@ -107,7 +107,7 @@ class PredictionTally:
     def text(self) -> str:
         """'prediction: last ... · mean ... over N pushes' (mm, degrees)."""
         if not self.translation:
-            return "prediction: no planned push yet"
+            return "prediction: no predicted push yet"
         n = len(self.translation)
         last = f"{self.translation[-1] * 1000:.1f} mm / {np.degrees(self.rotation[-1]):.1f}°"
         mean = (f"{np.mean(self.translation) * 1000:.1f} mm / "

@@ -32,6 +32,9 @@ class Panel:
         self.estop: viser.GuiButtonHandle = gui.add_button("EMERGENCY STOP", color="red", order=0)
         self.clear: viser.GuiButtonHandle = gui.add_button("Clear e-stop", color="gray", order=1)
         self.status: viser.GuiMarkdownHandle = gui.add_markdown("connecting…", order=2)
+        #: how well the model predicted the pushes made (predicted vs measured), under the status
+        self.prediction: viser.GuiMarkdownHandle = gui.add_markdown(
+            "prediction: no predicted push yet", order=2.2)
         with gui.add_folder("Session", order=3):
             self.pushes: viser.GuiNumberHandle[int] = gui.add_number(
                 "Prior pushes", operator.pushes, min=1, max=100, step=1
@@ -52,9 +55,7 @@ class Panel:
             self.uncertainty: viser.GuiCheckboxHandle = gui.add_checkbox(
                 "Heatmap: uncertainty", False
             )
-            #: how well the model predicted the planned pushes made (predicted vs measured)
-            self.prediction: viser.GuiMarkdownHandle = gui.add_markdown(
-                "prediction: no planned push yet")
+
         with gui.add_folder("Log", order=4):
             self.log: viser.GuiMarkdownHandle = gui.add_markdown("")
         self._wire()
