@@ -79,8 +79,8 @@ def register(groups: Subparsers) -> None:
         description="The physics model has nothing to train; what a lab can fit to its own "
         "pushes is how far its predictions stray, the std the planner weighs them by. On each "
         "session's --draws draws of 12 priors (as `evaluate prediction --sessions`), the "
-        "constants are chosen so that 60-76%% of the test pushes' errors fall within 1 std "
-        "and 90-98%% within 2. The report gives the coverage of the shipped constants and of "
+        "constants are chosen so that 60-76% of the test pushes' errors fall within 1 std "
+        "and 90-98% within 2. The report gives the coverage of the shipped constants and of "
         "the chosen ones, on the sessions themselves and leaving each session out. `trial "
         "--model-std FILE` and `evaluate prediction --sessions ... --model-std FILE` use them.",
         epilog="example:\n  pushbot calibrate model-std --sessions runs/mug-felt runs/box-felt "
