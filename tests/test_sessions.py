@@ -126,8 +126,10 @@ def test_a_trial_from_a_session_reaches_its_target_and_is_reviewable(
             batch = chunk.to_record_batch()
             column = next(n for n in batch.schema.names if n.endswith("scalars"))
             logged += [v[0] for v in batch.column(column).to_pylist()]
+    priors, _ = SessionLog(out, {"kind": "priors"}, resume=True).pushes("prior")
+    predicted_pushes = [r for r in priors if "predicted" in r] + steps  # priors from the 5th on
     expected = [np.linalg.norm(np.asarray(s["predicted"][:2]) - (np.asarray(s["after_pose"][:2])
-                - np.asarray(s["before_pose"][:2]))) * 1000 for s in steps]  # fmt: skip
+                - np.asarray(s["before_pose"][:2]))) * 1000 for s in predicted_pushes]  # fmt: skip
     assert sorted(logged) == pytest.approx(sorted(expected), abs=1e-3)
 
 
