@@ -41,11 +41,6 @@ def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
-def measured_outcome(push: SessionPush) -> np.ndarray:
-    """The measured pose change in table axes (dx, dy of the centroid, dθ)."""
-    return np.r_[push.after[:2] - push.before[:2], _wrap(float(push.after[2] - push.before[2]))]
-
-
 def true_outcome(push: SessionPush, centroid: np.ndarray) -> np.ndarray | None:
     """The simulator's true change of the object's centroid (`centroid`: in the polygon's frame,
     which the simulator's poses are of) in table axes, and dθ; None without the truth."""
@@ -172,7 +167,7 @@ def draw_predictions(
         means[name], stds[name] = model.predict(moved["starts"] - centre, moved["ends"] - centre)
         fit = getattr(model, "fit", None)
         rms[name] = None if fit is None else np.asarray(fit.residual_rms)
-    measured = np.array([object_frame(measured_outcome(t), float(t.before[2])) for t in tests])
+    measured = np.array([t.object_outcome() for t in tests])
     truths = [true_outcome(t, centroid) if centroid is not None else None for t in tests]
     return DrawPredictions(tests, measured, truths, float(reference.before[2]), means, stds, rms)
 
@@ -210,7 +205,7 @@ def evaluate_sessions(
         for p in pushes if poses == "measured" else []:  # perception's error, per push
             truth = true_outcome(p, centroid) if centroid is not None else None
             if truth is not None:
-                err = object_frame(measured_outcome(p) - truth, float(p.before[2]))
+                err = object_frame(p.outcome() - truth, float(p.before[2]))
                 perception["t"].append(float(np.hypot(*err[:2])))
                 perception["r"].append(abs(_wrap(float(err[2]))))
         for _ in range(draws):

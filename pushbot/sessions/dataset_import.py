@@ -94,7 +94,6 @@ def _shard_columns(session: _Session, name: str, split: str, index: int) -> dict
     moved = express_priors(records, reference)
     shift = session.centre  # the grid's centre becomes the origin
     theta = float(reference[2])
-    c, s = math.cos(-theta), math.sin(-theta)
     before = reference[:2] - shift
     packed = np.packbits(session.mask.astype(bool)).tobytes()
     cols: dict[str, list] = {column: [] for column in COLUMNS}
@@ -102,7 +101,7 @@ def _shard_columns(session: _Session, name: str, split: str, index: int) -> dict
     for k, (start, end, outcome) in enumerate(
         zip(moved["starts"] - shift, moved["ends"] - shift, moved["outcomes"], strict=True)
     ):
-        dx, dy = c * outcome[0] - s * outcome[1], s * outcome[0] + c * outcome[1]
+        dx, dy, turn = session.pushes[k].object_outcome()
         contact, normal = _on_reference(session.pushes[k], reference)
         row = {
             "shape": name, "split": split, "config": index, "push": k,
@@ -114,7 +113,7 @@ def _shard_columns(session: _Session, name: str, split: str, index: int) -> dict
             "pose_before_x": before[0], "pose_before_y": before[1], "pose_before_theta": theta,
             "pose_after_x": before[0] + outcome[0], "pose_after_y": before[1] + outcome[1],
             "pose_after_theta": theta + outcome[2],
-            "dx": dx, "dy": dy, "dtheta": outcome[2],
+            "dx": dx, "dy": dy, "dtheta": turn,
             "mask": packed,
         }  # fmt: skip
         for column in COLUMNS:

@@ -12,7 +12,6 @@ rerun-sdk < 0.27, which pushbot's pins exclude, so the layout is written with py
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +21,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from hardware.errors import InvalidInputError
-from pushbot.sessions.reading import Session, SessionPush, load_view, read_session
+from pushbot.sessions.reading import Session, load_view, read_session
 from pushbot_base.files import atomic_write, atomic_write_text, removed_if_new, strict_json
 from pushbot_base.topdown import METRES_PER_PIXEL
 
@@ -73,13 +72,6 @@ def features(height: int, width: int, mask: int) -> dict[str, dict[str, Any]]:
     }  # fmt: skip
 
 
-def _outcome(push: SessionPush) -> list[float]:
-    c, s = math.cos(push.before[2]), math.sin(push.before[2])
-    d = push.after[:2] - push.before[:2]
-    turn = (push.after[2] - push.before[2] + math.pi) % (2 * math.pi) - math.pi
-    return [c * d[0] + s * d[1], -s * d[0] + c * d[1], float(turn)]
-
-
 def _episode_table(session: Session, episode: int, first_index: int) -> pa.Table:
     views = {p.view: load_view(session.directory, p.view, images=True) for p in session.pushes}
     nan3 = [float("nan")] * 3
@@ -93,7 +85,7 @@ def _episode_table(session: Session, episode: int, first_index: int) -> pa.Table
         rows["observation.state"].append(push.before.tolist())
         rows["action"].append([*push.start, *push.end])
         rows["next.observation.state"].append(push.after.tolist())
-        rows["outcome.object_frame"].append(_outcome(push))
+        rows["outcome.object_frame"].append(push.object_outcome().tolist())
         rows["observation.sim_state"].append(
             nan3 if push.true_before is None else push.true_before.tolist())
         rows["next.observation.sim_state"].append(

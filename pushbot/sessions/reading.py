@@ -5,6 +5,7 @@ after, the pusher's path, the view before, the simulator's truth where recorded)
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,6 +37,18 @@ class SessionPush:
     after_view: str | None = None
     kind: str = "prior"
     index: int = 0
+
+    def outcome(self) -> np.ndarray:
+        """The measured pose change in table axes: dx, dy of the centroid, dθ (wrapped)."""
+        turn = (float(self.after[2] - self.before[2]) + math.pi) % (2 * math.pi) - math.pi
+        return np.r_[self.after[:2] - self.before[:2], turn]
+
+    def object_outcome(self) -> np.ndarray:
+        """The measured pose change in the object's frame before the push (the outcome the
+        planner and SimPush use)."""
+        c, s = math.cos(self.before[2]), math.sin(self.before[2])
+        dx, dy, turn = self.outcome()
+        return np.array([c * dx + s * dy, -s * dx + c * dy, turn])
 
 
 @dataclass(frozen=True)
