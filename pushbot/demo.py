@@ -25,6 +25,8 @@ from sim_backend.shapes import Shape, get_shape, load_polygon_file, select_shape
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM_CONFIG = ROOT / "configs" / "sim.yaml"
+#: Pushes allowed for a pose target (a position target keeps the paper's 14).
+POSE_MAX_STEPS = 20
 #: The demo's table: wider than configs/sim.yaml's so that a target 30 cm from wherever the
 #: priors leave the object fits inside it (5 cm in from its edges), within the arm's reach.
 WORKSPACE = ([0.12, -0.30, 0.0], [0.60, 0.30, 0.30])
@@ -242,11 +244,15 @@ def run_demo(request: DemoRequest) -> dict[str, Any]:
         observers: list[Observer] = []
         progress = None
         if request.headless:
-            progress = ProgressObserver(12 + 14, "demo pushes")
+            pose = bool(request.target) and request.target.count(",") == 2
+            progress = ProgressObserver(12 + (POSE_MAX_STEPS if pose else 14), "demo pushes")
             observers.append(progress)
         else:
             observers.append(MessagePrinter())
         operator = Operator(rig, out, observers, seed=request.seed, recording=recording)
+        operator.planner = "auto"  # lookahead for a pose target, the paper's for a position
+        if request.target and request.target.count(",") == 2:  # a pose: more pushes to turn it
+            operator.config = replace(operator.config, max_steps=POSE_MAX_STEPS)
         if server is not None:
             from pushbot.ui.app import WebUI
 
@@ -268,21 +274,26 @@ def run_demo(request: DemoRequest) -> dict[str, Any]:
         if trial is None:
             raise InvalidInputError("the trial did not start (see the messages above)")
         operator.recorder.close()
+        from pushbot.sessions.jobs import trial_summary
+
         result = {
             "success": bool(trial.success),
             "pushes": int(trial.steps),
             "final_error_m": float(trial.distance),
             "recording": str(recording),
             "object": obj.shape.name,
-            "target": trial.target.tolist(),
+            **trial_summary(trial),
             "identified": trial.mechanics(),
         }
         if request.headless:
             print(summary_table(read_summary(recording)))
         word = "reached the target" if trial.success else "did not reach the target"
+        heading = result["final_heading_error_deg"]
+        turned = "" if heading is None else (
+            f", {heading:.1f}° from its heading (within {trial.config.heading_threshold_deg:.0f}°)")
         print(
-            f"{word} in {trial.steps} pushes: {trial.distance * 1000:.0f} mm from it "
-            f"(success within {trial.config.threshold_m * 1000:.0f} mm)"
+            f"{word} in {trial.steps} pushes ({trial.kind}): {trial.distance * 1000:.0f} mm "
+            f"from it (success within {trial.config.threshold_m * 1000:.0f} mm){turned}"
         )
         if result["identified"] is not None:
             from pushbot.sessions.display import mechanics_text

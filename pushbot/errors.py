@@ -37,3 +37,8 @@ class ObjectUnfitError(InvalidInputError):
 class PathBlockedError(SafetyError):
     """A push whose path would hit an object other than the one pushed: refused before it
     moves."""
+
+
+class UnreachableTargetError(InvalidInputError):
+    """A target the object cannot be pushed to: outside the workspace once the object's size is
+    counted, or on another object (exit code 2, refused before anything is pushed)."""

@@ -15,3 +15,7 @@ class DatasetError(PushbotError):
 
 class SimulationError(PushbotError):
     """The simulator could not carry out a request (e.g. the pusher lost the object)."""
+
+
+class ObstacleContactError(SimulationError):
+    """A push brought the pushed object or the pusher into contact with another object."""

@@ -103,6 +103,8 @@ class PushOutcome:
     com_after: np.ndarray
     #: The largest angle between the object's up axis and the vertical during the push (rad).
     max_tilt: float = 0.0
+    #: The object's pose (x, y, θ) during the push, every `TILT_EVERY` steps, when asked for.
+    path: np.ndarray | None = None
 
     @property
     def tipped(self) -> bool:
@@ -134,6 +136,7 @@ class PushOutcome:
             com_before=point(self.com_before),
             com_after=point(self.com_after),
             max_tilt=self.max_tilt,
+            path=None if self.path is None else np.array([pose(v) for v in self.path]),
         )
 
 
@@ -454,13 +457,15 @@ class PushWorld:
             p.stepSimulation(physicsClientId=self.client)
 
     def push(
-        self, contact: np.ndarray, inward_normal: np.ndarray, angle: float, length: float
-    ) -> PushOutcome:
+        self, contact: np.ndarray, inward_normal: np.ndarray, angle: float, length: float,
+        record_path: bool = False,
+    ) -> PushOutcome:  # fmt: skip
         """Push from object-frame `contact` at `angle` from the inward normal (CCW +), `length` m.
 
         The pusher starts `approach_gap` short of touching the contact point along the push line,
         moves at constant speed until it has travelled `length` beyond first contact, and is
-        parked away; the object then comes to rest before its pose is read.
+        parked away; the object then comes to rest before its pose is read. `record_path`: keep
+        the object's pose every `TILT_EVERY` steps of the push (`PushOutcome.path`).
         """
         self._require_object()
         s = self.settings
@@ -497,6 +502,7 @@ class PushWorld:
             physicsClientId=c,
         )
         up_z = 1.0  # the lowest z component of the object's up axis seen
+        path = [pose0] if record_path else None
         for k in range(1, steps + 1):
             target = start + direction * (travel * k / steps)
             p.changeConstraint(
@@ -508,6 +514,8 @@ class PushWorld:
             p.stepSimulation(physicsClientId=c)
             if k % TILT_EVERY == 0:
                 up_z = min(up_z, self.up_z())
+                if path is not None:
+                    path.append(self.pose())
         p.removeConstraint(drive, physicsClientId=c)
         end = self.pusher_position()
         self.settle(s.rest_time)
@@ -524,6 +532,7 @@ class PushWorld:
             com_before=com0,
             com_after=self.com(),
             max_tilt=_tilt(up_z),
+            path=None if path is None else np.array([*path, pose1]),
         )
 
     def push_from_rest(
@@ -533,6 +542,7 @@ class PushWorld:
         inward_normal: np.ndarray,
         angle: float,
         length: float,
+        record_path: bool = False,
     ) -> PushOutcome:
         """Reset the object at the origin with world yaw `yaw`, let it settle, and push it.
 
@@ -543,11 +553,12 @@ class PushWorld:
         """
         self.set_pose(np.zeros(3))
         self.settle()
-        return self.push(contact, inward_normal, angle, length).rotated(yaw)
+        return self.push(contact, inward_normal, angle, length, record_path).rotated(yaw)
 
     def push_where_it_lies(
-        self, contact: np.ndarray, inward_normal: np.ndarray, angle: float, length: float
-    ) -> PushOutcome:
+        self, contact: np.ndarray, inward_normal: np.ndarray, angle: float, length: float,
+        record_path: bool = False,
+    ) -> PushOutcome:  # fmt: skip
         """Push the object from where it lies as the dataset pushes it: from rest at the world
         origin and yaw 0, the outcome moved back to its pose. The outcome then depends on the
         object-frame push alone, never on the world pose or on earlier pushes (pybullet's floor
@@ -555,7 +566,7 @@ class PushWorld:
         push left it, moved back by its pose.
         """
         pose0 = self.pose()
-        out = self.push_from_rest(0.0, contact, inward_normal, angle, length)
+        out = self.push_from_rest(0.0, contact, inward_normal, angle, length, record_path)
         self._move_body(pose0)
         return out.placed(pose0)
 

@@ -283,7 +283,7 @@ def test_the_plan_leaves_out_pushes_the_table_says_are_blocked():
                   np.array([0.3, 0.0]), rng)  # fmt: skip
     free = trial.plan()
     # a neighbour on the target's side: every push that moves the object towards +x is blocked
-    table.blocked = lambda starts, ends: (ends - starts)[:, 0] > 0
+    table.blocked = lambda starts, ends, turns=None: (ends - starts)[:, 0] > 0
     starts, ends = trial.amap.world_paths(trial.pose)
     towards = (ends - starts)[:, 0] > 0
     for _ in range(5):
@@ -292,7 +292,7 @@ def test_the_plan_leaves_out_pushes_the_table_says_are_blocked():
         assert np.isinf(trial.last_costs[towards]).all()
         assert np.isfinite(trial.last_costs[~towards]).all()
     assert free.end[0] - free.start[0] > 0  # unblocked, it pushed towards the target
-    table.blocked = lambda starts, ends: np.ones(len(starts), bool)
+    table.blocked = lambda starts, ends, turns=None: np.ones(len(starts), bool)
     with pytest.raises(PathBlockedError, match="every push of the map would hit another object"):
         trial.plan()
     table.close()

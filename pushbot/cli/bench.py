@@ -203,6 +203,10 @@ def _planner(args: argparse.Namespace) -> int:
         print(strict_json(result))
     else:
         print(f"one planning decision  {result['ms_per_decision']:.3f} ms (target <= 20 ms)")
+        for case, timing in result["lookahead"].items():
+            print(f"lookahead, {case:<17} {timing['median_ms']:.1f} ms median, "
+                  f"{timing['p95_ms']:.1f} ms p95, first {timing['first_ms']:.1f} ms "
+                  f"(target <= {result['lookahead_target_ms']:.0f} ms)")
         print(f"the affordance map     {result['ms_map_once']:.1f} ms, once per object "
               f"({result['representative_actions']} actions, "
               f"{result['efficient_actions']} efficient)")  # fmt: skip

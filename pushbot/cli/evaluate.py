@@ -124,12 +124,23 @@ def register(groups: Subparsers) -> None:
         "configurations x target directions; 12 prior pushes, then up to --max-steps pushes to "
         "a target --distance away. Planners: proposed (Eq. 6), baseline (its first term), "
         "oracle (the proposed cost on the simulator's true outcomes), proposed_update (adds "
-        f"each executed push to the priors). Known: {', '.join(PLANNER_NAMES)}.",
-        epilog="example:\n  pushbot evaluate planning --objects test --configs 2 --targets 2 "
+        "each executed push to the priors), lookahead (a beam search over sequences of pushes: "
+        "pose targets, other objects in the way). Tasks: position (the paper's), pose (and a "
+        "random heading, within --heading-threshold), obstacles (another object half-way along "
+        "the straight path, placed after the priors; touching it fails the trial). "
+        f"Known planners: {', '.join(PLANNER_NAMES)}.",
+        epilog="examples:\n  pushbot evaluate planning --objects test --configs 2 --targets 2 "
         "--workers 2 --update-priors --json planning.json --markdown planning.md "
-        "--plot fig15.png",
+        "--plot fig15.png\n"
+        "  pushbot evaluate planning --task pose --planners lookahead,proposed --workers 2 "
+        "--json pose.json\n"
+        "  pushbot evaluate planning --task obstacles --planners lookahead,proposed --workers 2",
     )
-    plan.add_argument("--planners", default="proposed,baseline,oracle")
+    plan.add_argument("--task", choices=("position", "pose", "obstacles"), default="position",
+                      help="what a trial asks for (see above)")
+    plan.add_argument("--planners",
+                      help="comma-separated (default: proposed,baseline,oracle for the position "
+                      "task, lookahead,proposed for the others)")  # fmt: skip
     plan.add_argument("--update-priors", action="store_true",
                       help="also run proposed_update: the proposed planner adding every executed "
                       "push to its priors and refreshing the map")  # fmt: skip
@@ -140,8 +151,11 @@ def register(groups: Subparsers) -> None:
     plan.add_argument("--configs", type=int, default=2, help="property configurations per object")
     plan.add_argument("--targets", type=int, default=2, help="target directions per configuration")
     plan.add_argument("--distance", type=float, default=0.3, help="m from the object to its target")
-    plan.add_argument("--max-steps", type=int, default=14)
+    plan.add_argument("--max-steps", type=int,
+                      help="pushes allowed (default: 14 for position, 20 for pose and obstacles)")
     plan.add_argument("--threshold", type=float, default=0.03, help="success radius, m")
+    plan.add_argument("--heading-threshold", type=float, default=10.0,
+                      help="pose task: the heading must be within this too, deg")
     plan.add_argument("--checkpoint", type=Path,
                       help="a network checkpoint (default: none, the physics model)")
     plan.add_argument("--model", help="'physics' (the quasi-static model identified from the "
@@ -274,6 +288,13 @@ def _planning(args: argparse.Namespace) -> int:
     )
     from sim_backend.shapes import shapes_with_polygons
 
+    if args.max_steps is None:
+        args.max_steps = 14 if args.task == "position" else 20
+    if args.planners is None:
+        args.planners = ("proposed,baseline,oracle" if args.task == "position"
+                         else "lookahead,proposed")  # fmt: skip
+    if not 0.5 <= args.heading_threshold <= 180:
+        raise InvalidInputError("--heading-threshold must be within 0.5..180 degrees")
     counts = {"--configs": args.configs, "--targets": args.targets,
               "--max-steps": args.max_steps, "--workers": args.workers}  # fmt: skip
     for name, value in counts.items():
@@ -297,9 +318,11 @@ def _planning(args: argparse.Namespace) -> int:
             args.seed,
             args.checkpoint,
             model=args.model,
+            task=args.task,
         ),  # fmt: skip
         max_steps=args.max_steps,
         threshold_m=args.threshold,
+        heading_threshold_deg=args.heading_threshold,
     )
     from pushbot.model.loader import load_predictor
 

@@ -73,7 +73,8 @@ def register(groups: Subparsers) -> None:
         "the web UI (address printed first) and recorded to a .rrd (path printed last). "
         "--headless runs the same without the UI and prints a table of the pushes.",
         epilog="examples:\n  pushbot demo\n  pushbot demo --headless --seed 3 --json demo.json"
-        "\n  pushbot demo --object cross_12 --target 0.45,0.12 --record cross.rrd",
+        "\n  pushbot demo --object cross_12 --target 0.45,0.12 --record cross.rrd"
+        "\n  pushbot demo --headless --target 0.45,0.12,90   (a pose: there, turned to 90 deg)",
     )
     demo.add_argument("--headless", action="store_true", help="no web UI; a summary table")
     demo.add_argument("--seed", type=int,
@@ -84,7 +85,8 @@ def register(groups: Subparsers) -> None:
     which.add_argument("--polygon", type=Path,
                        help="a polygon file's object instead, e.g. the object.json of pushbot "
                        "perceive: a real object's twin")  # fmt: skip
-    demo.add_argument("--target", help="X,Y in the table frame, m (default: 30 cm away)")
+    demo.add_argument("--target", help="X,Y in the table frame, m, or X,Y,DEG: also the heading "
+                      "to end at, deg (default: 30 cm away, any heading)")
     demo.add_argument("--record", type=output_file, help="the .rrd to write (default OUT/demo.rrd)")
     demo.add_argument(
         "--out",

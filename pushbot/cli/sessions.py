@@ -57,21 +57,30 @@ def register(groups: Subparsers) -> None:
         "like the priors, in --out (default PRIORS/trial), with DIR/recording.rrd.",
         epilog="examples:\n  pushbot trial --config configs/sim.yaml --priors runs/session1 "
         "--target 0.30,0.12\n  pushbot trial --config configs/sim.yaml --priors runs/session1 "
+        "--target 0.30,0.12,90   (and turned to a heading of 90 deg)\n"
+        "  pushbot trial --config configs/sim.yaml --priors runs/session1 "
         "--distance 0.2 --planner baseline --out runs/session1/trial-baseline",
     )
     trial.add_argument("--config", type=Path, required=True, help="rig YAML (configs/*.yaml)")
     trial.add_argument("--priors", type=Path, required=True, help="a collect-priors directory")
     trial.add_argument("--out", type=Path, help="the trial directory (default PRIORS/trial)")
-    trial.add_argument("--target", help="X,Y in the table frame, m (default: --distance away)")
+    trial.add_argument("--target", help="X,Y in the table frame, m, or X,Y,DEG: also the "
+                       "heading to end at, deg (the object's tracked θ: its principal axis at "
+                       "the first look, turned with it); default: --distance away")
     trial.add_argument(
         "--distance",
         type=float,
         default=0.3,
         help="without --target: a target this far, inside the workspace",
     )
-    trial.add_argument("--planner", default="proposed", help="proposed, baseline")
-    trial.add_argument("--max-steps", type=int, default=14)
+    trial.add_argument("--planner", default="auto",
+                       help="auto (lookahead for a pose target or with other objects on the "
+                       "table, else proposed), proposed, baseline, lookahead")  # fmt: skip
+    trial.add_argument("--max-steps", type=int,
+                       help="pushes allowed (default: 14; 20 for a pose target)")
     trial.add_argument("--threshold", type=float, default=0.03, help="success radius, m")
+    trial.add_argument("--heading-threshold", type=float, default=10.0,
+                       help="a pose target's heading must be within this too, deg")
     trial.add_argument("--checkpoint", type=Path,
                        help="a network checkpoint (default: none, the physics model)")
     trial.add_argument("--model", help="'physics' (identified from the priors, no checkpoint), "
@@ -156,15 +165,20 @@ def _collect(args: argparse.Namespace) -> int:
 
 
 def _trial(args: argparse.Namespace) -> int:
+    from pushbot.model.catalogue import TRIAL_PLANNERS
     from pushbot.sessions.jobs import check_trial_target, trial_job
 
-    if args.planner not in ("proposed", "baseline"):
+    if args.planner not in TRIAL_PLANNERS:
         raise InvalidInputError(
-            "--planner must be proposed or baseline (the oracle needs the "
+            f"--planner must be one of {', '.join(TRIAL_PLANNERS)} (the oracle needs the "
             "simulator's true outcomes)"
         )
+    if args.max_steps is None:
+        args.max_steps = 20 if args.target and args.target.count(",") == 2 else 14
     if not 1 <= args.max_steps <= 100 or not 0.005 <= args.threshold <= 0.2:
         raise InvalidInputError("needs 1 <= --max-steps <= 100 and 0.005 <= --threshold <= 0.2")
+    if not 0.5 <= args.heading_threshold <= 180:
+        raise InvalidInputError("--heading-threshold must be within 0.5..180 degrees")
     out = args.out or args.priors / "trial"
     check_seed(args.seed)
     if not 0.02 <= args.distance <= 1.0:  # also refuses nan
@@ -173,12 +187,15 @@ def _trial(args: argparse.Namespace) -> int:
         check_trial_target(args.config, args.target)
     result = trial_job(args.config, args.priors, out, args.target, args.distance, args.planner,
                        args.max_steps, args.threshold, args.checkpoint, args.resume,
-                       args.seed, args.model, args.nominal_mount, args.model_std)  # fmt: skip
+                       args.seed, args.model, args.nominal_mount, args.model_std,
+                       args.heading_threshold)  # fmt: skip
     if args.json_out:
         write_json(args.json_out, result)
     word = "reached" if result["success"] else "did not reach"
-    print(f"{word} the target in {result['pushes']} pushes; "
-          f"{result['final_error_m'] * 1000:.0f} mm from it")  # fmt: skip
+    heading = result["final_heading_error_deg"]
+    turned = "" if heading is None else f", {heading:.1f}° from its heading"
+    print(f"{word} the target in {result['pushes']} pushes ({result['planner']}); "
+          f"{result['final_error_m'] * 1000:.0f} mm from it{turned}")  # fmt: skip
     if result.get("identified"):
         from pushbot.sessions.display import mechanics_text
 

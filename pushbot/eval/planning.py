@@ -3,7 +3,11 @@
 A trial is an object, one of its property configurations and a target direction: the object
 starts at the origin with a random yaw, takes its 12 prior pushes, and must then be pushed to a
 point `distance` away from where it is, in that direction. Every planner runs the trial from the
-same start with the same priors (same seeds, same physics).
+same start with the same priors (same seeds, same physics). Tasks:
+- `position`: that point (the paper's);
+- `pose`: that point and a random heading (uniform over the circle);
+- `obstacles`: that point, with another object placed on the straight path half-way, after the
+  priors; touching it fails the trial.
 """
 
 from __future__ import annotations
@@ -12,20 +16,28 @@ import math
 import multiprocessing as mp
 import zlib
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hardware.errors import InvalidInputError
+from pushbot.errors import PathBlockedError
 from pushbot.model.catalogue import PLANNER_NAMES
+from pushbot.planning.lookahead import DEFAULT_LOOKAHEAD, LookaheadConfig
 from pushbot.planning.planner import DEFAULT_CONFIG, PlannerConfig
 from pushbot_base.files import atomic_write
 from pushbot_base.progress import progress_bar
 from sim_backend.errors import SimulationError
 from sim_backend.properties import draw_configurations
-from sim_backend.shapes import Shape
+from sim_backend.shapes import Shape, load_library
+
+TASKS = ("position", "pose", "obstacles")
+#: The evaluation's table: the object must stay inside this box (m, about the start).
+WORKSPACE_HALF_M = 0.5
+#: An obstacle keeps this far from the object where it starts and from the target's disc (m).
+OBSTACLE_GAP_M = 0.02
 
 
 @dataclass(frozen=True)
@@ -40,6 +52,8 @@ class Protocol:
     config: PlannerConfig = DEFAULT_CONFIG
     #: ``physics``, or a checkpoint's model name (None: whatever ``checkpoint`` holds)
     model: str | None = None
+    task: str = "position"
+    lookahead: LookaheadConfig = DEFAULT_LOOKAHEAD
 
     def trials(self) -> list[tuple[int, int, int]]:
         return [(s, c, t) for s in range(len(self.shapes)) for c in range(self.configs)
@@ -70,33 +84,86 @@ def _run(args: tuple[Protocol, tuple[int, int, int]]) -> dict[str, Any]:
     trial_seed = zlib.crc32(f"{protocol.seed}/{shape.name}/{c}/{t}".encode())
     setup = np.random.default_rng(trial_seed)
     yaw, direction = setup.uniform(-math.pi, math.pi, 2)
+    heading = setup.uniform(-math.pi, math.pi)  # drawn after: the position task's draws stay
+    way = np.array([math.cos(direction), math.sin(direction)])
     results = {}
+    row: dict[str, Any] = {"object": shape.name, "config": c, "target": t}
     for planner in protocol.planners:
-        table = SimTable(shape.vertices, props, np.array([0.0, 0.0, yaw]))
+        box = ((-WORKSPACE_HALF_M, -WORKSPACE_HALF_M), (WORKSPACE_HALF_M, WORKSPACE_HALF_M))
+        table = SimTable(shape.vertices, props, np.array([0.0, 0.0, yaw]), workspace=box)
 
         def target(pose: np.ndarray) -> np.ndarray:
-            return pose[:2] + protocol.distance * np.array(
-                [math.cos(direction), math.sin(direction)]
-            )
+            point = pose[:2] + protocol.distance * way
+            return np.r_[point, heading] if protocol.task == "pose" else point
+
+        def place_obstacle(trial: Any, table: SimTable = table) -> None:
+            pose = table.world.pose()
+            others = [obstacle_outline(shape.vertices, pose, trial.target, trial_seed)]
+            table.set_others(others)
+            row["obstacle"] = others[0].tolist()
 
         try:
             result = run_trial(
                 table, _PREDICTOR, target, np.random.default_rng(trial_seed + 1),
                 "proposed" if planner == "proposed_update" else planner, protocol.config,
-                update_priors=planner == "proposed_update",
+                update_priors=planner == "proposed_update", lookahead=protocol.lookahead,
+                before_pushing=place_obstacle if protocol.task == "obstacles" else None,
             )  # fmt: skip
+            heading_error = result.final_heading_error_rad
             results[planner] = {"success": result.success, "pushes": result.pushes,
                                 "movement": result.accumulated_movement_m,
                                 "final_distance_m": result.final_distance_m,
+                                "final_heading_error_deg": None if heading_error is None
+                                else math.degrees(heading_error),
+                                "collided": result.collided, "refused": result.refused,
+                                "min_clearance_m": table.min_clearance_m
+                                if math.isfinite(table.min_clearance_m) else None,
                                 "tipped_while_planning": result.tipped,
                                 "tipped": False}  # fmt: skip
+        except PathBlockedError as exc:  # no push left: a failed trial
+            results[planner] = {"success": False, "pushes": protocol.config.max_steps,
+                                "movement": None, "final_distance_m": None,
+                                "final_heading_error_deg": None, "collided": False,
+                                "refused": 1, "blocked": str(exc), "min_clearance_m": None,
+                                "tipped_while_planning": False, "tipped": False}  # fmt: skip
         except SimulationError:  # tipped during the priors: a failed trial for every planner
             results[planner] = {"success": False, "pushes": protocol.config.max_steps,
                                 "movement": None, "final_distance_m": None,
+                                "final_heading_error_deg": None, "collided": False,
+                                "refused": 0, "min_clearance_m": None,
                                 "tipped_while_planning": False, "tipped": True}  # fmt: skip
         finally:
             table.close()
-    return {"object": shape.name, "config": c, "target": t, "results": results}
+    return {**row, "results": results}
+
+
+def obstacle_outline(
+    vertices: np.ndarray, pose: np.ndarray, target: np.ndarray, seed: int
+) -> np.ndarray:
+    """Another object's footprint (table frame) half-way along the straight path from the
+    object at `pose` (object frame, table frame) to `target`: a library shape drawn by `seed`
+    at a random yaw, scaled down until it is `OBSTACLE_GAP_M` from the object and from the
+    disc the object covers at the target whatever its heading."""
+    from shapely.geometry import Point, Polygon
+
+    from sim_backend.geometry import transform_points
+
+    rng = np.random.default_rng([seed, 7])
+    library = sorted(load_library().values(), key=lambda shape: shape.name)
+    shape = library[int(rng.integers(len(library)))]
+    body = Polygon(transform_points(vertices, pose))
+    centroid = np.array(body.centroid.coords[0])
+    radius = float(np.linalg.norm(np.asarray(body.exterior.coords) - centroid, axis=1).max())
+    at_target = Point(*target[:2]).buffer(radius)
+    middle = (centroid + np.asarray(target[:2], float)) / 2
+    own = shape.vertices - np.asarray(Polygon(shape.vertices).centroid.coords[0])
+    placed = np.r_[middle, rng.uniform(-math.pi, math.pi)]
+    for scale in 0.9 ** np.arange(30):
+        outline = transform_points(own * scale, placed)
+        footprint = Polygon(outline)
+        if min(footprint.distance(body), footprint.distance(at_target)) >= OBSTACLE_GAP_M:
+            return outline
+    raise InvalidInputError("no obstacle fits between the object and its target")
 
 
 def evaluate_planning(
@@ -128,13 +195,22 @@ def _stats(entries: Sequence[dict[str, Any]], max_steps: int) -> dict[str, Any]:
                 "mean_accumulated_movement_m": None, "trials": 0, "tipped": 0}  # fmt: skip
     pushes = [e["pushes"] if e["success"] else max_steps for e in entries]
     movements = [e["movement"] for e in entries if e["movement"] is not None]
+
+    def mean_of(key: str) -> float | None:
+        values = [e[key] for e in entries if e.get(key) is not None]
+        return float(np.mean(values)) if values else None
+
     return {
         "success_rate": float(np.mean([bool(e["success"]) for e in entries])),
         "mean_pushes": float(np.mean(pushes)),
         "std_pushes": float(np.std(pushes)),
         "mean_accumulated_movement_m": float(np.mean(movements)) if movements else None,
+        "mean_final_distance_m": mean_of("final_distance_m"),
+        "mean_final_heading_error_deg": mean_of("final_heading_error_deg"),
         "trials": len(entries),
         "tipped": sum(bool(e["tipped"] or e.get("tipped_while_planning")) for e in entries),
+        "collided": sum(bool(e.get("collided")) for e in entries),
+        "trials_with_refused_push": sum(bool(e.get("refused")) for e in entries),
     }
 
 
@@ -160,6 +236,10 @@ def aggregate(rows: Sequence[dict[str, Any]], protocol: Protocol) -> dict[str, A
             "distance_m": protocol.distance,
             "max_steps": max_steps,
             "threshold_m": protocol.config.threshold_m,
+            "task": protocol.task,
+            "heading_threshold_deg": protocol.config.heading_threshold_deg
+            if protocol.task == "pose" else None,
+            "lookahead": asdict(protocol.lookahead),
             "seed": protocol.seed,
             "model": protocol.model,
             "trials": len(rows),

@@ -31,6 +31,8 @@ class PlannerConfig:
     nms_contact_m: float = 0.01
     nms_angle_deg: float = 20.0
     threshold_m: float = 0.03
+    #: For a pose target: the heading must be within this too (deg).
+    heading_threshold_deg: float = 10.0
     max_steps: int = 14
 
 

@@ -117,10 +117,13 @@ class RigTable:
         """The objects other than the pushed one, as the latest look saw them."""
         return self.last_perception.others if self.last_perception is not None else []
 
-    def blocked(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    def blocked(
+        self, starts: np.ndarray, ends: np.ndarray, turns: np.ndarray | None = None
+    ) -> np.ndarray:
         """(N,) bool: which pushes (pusher start and end, table frame) would hit another object
         seen at the latest look: the tip's path from where it descends (with its radius) or the
-        pushed object's hull carried the push's length along it, `OBSTACLE_MARGIN_M` apart."""
+        pushed object's hull carried the push's length along it (and turned by up to `turns`,
+        rad, where given), `OBSTACLE_MARGIN_M` apart."""
         from pushbot.planning.obstacles import blocked_pushes
 
         seen = self.last_perception
@@ -128,7 +131,25 @@ class RigTable:
             return np.zeros(len(starts), bool)
         tip = self.rig.config.pusher.tip_radius
         return blocked_pushes(seen, seen.others, starts, ends, STANDOFF_M, tip,
-                              OBSTACLE_MARGIN_M)  # fmt: skip
+                              OBSTACLE_MARGIN_M, turns)  # fmt: skip
+
+    def obstacle_outlines(self) -> list[np.ndarray]:
+        """The footprints of the objects other than the pushed one at the latest look (table
+        frame; each part of each), for planners that keep clear of them."""
+        from pushbot.planning.obstacles import outline
+
+        rings = []
+        for other in self.others:
+            shape = outline(other)
+            for part in getattr(shape, "geoms", [shape]):
+                if hasattr(part, "exterior"):
+                    rings.append(np.asarray(part.exterior.coords))
+        return rings
+
+    @property
+    def workspace(self) -> tuple[Any, Any]:
+        """Where the object must stay: `reach_box()`."""
+        return self.reach_box()
 
     def reach_box(self, margin: float = REACH_MARGIN_M) -> tuple[Any, Any]:
         """((x0, y0), (x1, y1)): where the whole object stays in the camera's view from a look

@@ -1,4 +1,6 @@
-"""One planning trial: 12 prior pushes, the affordance map, then greedy pushes to the target.
+"""One planning trial: 12 prior pushes, the affordance map, then pushes to the target: greedy
+(the paper's) or planned a few pushes ahead (`lookahead`). A target is a position (x, y) or a
+pose (x, y, θ); θ is the object's heading as it is tracked (table frame).
 
 The trial talks to a `Table`: something that shows the object (mask, pose) and pushes it: a
 `RigTable` (a rig's camera and safety-wrapped pusher) or a `SimTable` (the evaluation's pybullet
@@ -9,17 +11,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from calibration.outline import mask_contour
 from hardware.errors import InvalidInputError
-from pushbot.errors import PathBlockedError
-from pushbot.model.affordance import make_actions
+from pushbot.errors import PathBlockedError, UnreachableTargetError
+from pushbot.model.affordance import REPRESENTATIVE_ANGLES_DEG, make_actions
 from pushbot.model.catalogue import PLANNERS
 from pushbot.model.predictors import Predictor
+from pushbot.planning.clearance import ClearanceMap
+from pushbot.planning.detour import DetourMap
+from pushbot.planning.lookahead import DEFAULT_LOOKAHEAD, Lookahead, LookaheadConfig, PushSequence
 from pushbot.planning.planner import (
     DEFAULT_CONFIG,
     AffordanceMap,
@@ -33,11 +38,59 @@ from pushbot.planning.planner import (
     set_outcomes,
 )
 from pushbot_base.topdown import METRES_PER_PIXEL
-from sim_backend.errors import SimulationError
+from sim_backend.errors import ObstacleContactError, SimulationError
 from sim_backend.geometry import perimeter_points
 from sim_backend.planar import wrap_angle
 
 PUSH_LENGTH_M = 0.03
+#: How often the lookahead searches again when the exact obstacle check refuses its first push.
+MAX_REPLANS = 8
+#: The obstacle check turns the object by the predicted turn and this many of its std.
+TURN_STDS = 2.0
+#: How many of the best first pushes the exact obstacle check tests at a time.
+REPLAN_BATCH = 12
+
+
+def refuse_unreachable(
+    target: np.ndarray, ring: np.ndarray, workspace: Any, others: list[np.ndarray]
+) -> None:
+    """Refuse (`UnreachableTargetError`) a target where the object (`ring`: its outline about
+    its centroid, object axes) would not fit inside `workspace` ((x0, y0), (x1, y1); None: no
+    limit) or would overlap one of `others` (footprints): at the target's heading, or for a
+    position target at every heading (36 tried)."""
+    from shapely.geometry import Point, Polygon
+    from shapely.ops import unary_union
+
+    headings = [float(target[2])] if len(target) == 3 else np.radians(np.arange(0, 360, 10))
+    lo, hi = (None, None) if workspace is None else (np.asarray(workspace[0], float),
+                                                       np.asarray(workspace[1], float))  # fmt: skip
+    blocking = unary_union([Polygon(o) for o in others if len(o) >= 3]) if others else None
+    where = f"({target[0]:.3f}, {target[1]:.3f}) m"
+    if blocking is not None and blocking.contains(Point(*target[:2])):
+        raise UnreachableTargetError(f"the target {where} is on another object: choose a "
+                                     "free spot")  # fmt: skip
+    fits = on_free = False
+    for heading in headings:
+        placed = target[:2] + ring @ rotation(heading).T
+        inside = lo is None or bool(np.all((placed >= lo) & (placed <= hi)))
+        free = blocking is None or not Polygon(placed).buffer(0).intersects(blocking)
+        fits |= inside
+        on_free |= inside and free
+    if not fits:
+        raise UnreachableTargetError(
+            f"the object does not fit inside the workspace at the target {where}"
+            + (" at that heading" if len(target) == 3 else "") + ": unreachable")
+    if not on_free:
+        raise UnreachableTargetError(f"the object would lie on another object at the target "
+                                     f"{where}: choose a free spot")  # fmt: skip
+
+
+def check_target(target: Any) -> np.ndarray:
+    """A target as an array: (x, y) or (x, y, θ), finite; anything else is refused."""
+    out = np.asarray(target, dtype=float).reshape(-1)
+    if out.shape not in ((2,), (3,)) or not np.all(np.isfinite(out)):
+        raise InvalidInputError(f"a target is (x, y) or (x, y, θ), finite: got {target!r}")
+    return out
 
 
 @dataclass(frozen=True)
@@ -75,6 +128,12 @@ class TrialResult:
     path: list[list[float]] = field(default_factory=list)  # (x, y, θ) after each push
     #: The planner's own push tipped the object over (a failure, not an excused trial).
     tipped: bool = False
+    #: |heading error| at the end (rad; None for a position target).
+    final_heading_error_rad: float | None = None
+    #: A push touched another object (a failure; the simulator's table only).
+    collided: bool = False
+    #: Pushes the planner preferred but that the obstacle check refused.
+    refused: int = 0
 
 
 @dataclass(frozen=True)
@@ -186,11 +245,14 @@ class PlannedPush:
 class Trial:
     """A planning trial from its priors, one push at a time (`plan`, then `execute`).
 
-    `kind`: "proposed" (Eq. 6), "baseline" (its first term only), or "oracle": the proposed
+    `kind`: "proposed" (Eq. 6), "baseline" (its first term only), "oracle": the proposed
     cost on the simulator's true outcome of every action (a `SimTable` only) with no
-    uncertainty, the upper bound for any model. `update_priors` adds each executed push to the
-    priors and refreshes the map (beyond the paper). `target` is a table position, or a
-    function of the object's pose once the priors are done.
+    uncertainty, the upper bound for any model, or "lookahead": a beam search over sequences
+    of pushes (`pushbot.planning.lookahead`), for pose targets and other objects in the way.
+    `update_priors` adds each executed push to the priors and refreshes the map (beyond the
+    paper). `target` is a table position or pose, or a function of the object's pose once the
+    priors are done. Success: within `threshold_m`, and for a pose within
+    `heading_threshold_deg`. A position target is planned for exactly as the paper does.
     """
 
     def __init__(
@@ -203,9 +265,10 @@ class Trial:
         kind: str = "proposed",
         config: PlannerConfig = DEFAULT_CONFIG,
         update_priors: bool = False,
+        lookahead: LookaheadConfig = DEFAULT_LOOKAHEAD,
     ) -> None:
-        if kind not in PLANNERS:
-            raise InvalidInputError(f"unknown planner {kind!r}; one of {', '.join(PLANNERS)}")
+        if kind not in (*PLANNERS, "auto"):
+            raise InvalidInputError(f"unknown planner {kind!r}; one of auto, {', '.join(PLANNERS)}")
         self.table, self.predictor, self.rng = table, predictor, rng
         self.kind, self.config, self.update_priors = kind, config, update_priors
         self.view: View = priors["view"]
@@ -226,11 +289,19 @@ class Trial:
             set_outcomes(amap := self.amap, table.true_outcomes(amap, self.view),
                          np.zeros_like(amap.mean), config)  # fmt: skip
         self.cost_kind: PlannerKind = "baseline" if kind == "baseline" else "proposed"
+        self.lookahead_config = lookahead
         self.pose = self.view.pose
-        self.target = np.asarray(target(self.pose) if callable(target) else target, dtype=float)
-        self.steps, self.moved, self.tipped = 0, 0.0, False
+        self.target = np.zeros(2)
+        self.set_target(target(self.pose) if callable(target) else target)
+        if kind == "auto":  # the paper's planner where it was made for: a position, a clear way
+            around = bool(getattr(table, "obstacle_outlines", lambda: [])())
+            self.kind = kind = "lookahead" if len(self.target) == 3 or around else "proposed"
+        self.steps, self.moved, self.tipped, self.collided, self.refused = 0, 0.0, False, False, 0
         self.path: list[list[float]] = []
         self.last_costs = np.zeros(len(self.amap.angles))
+        #: The lookahead's latest best sequence (its predicted poses: the UI's ghosts).
+        self.sequence: PushSequence | None = None
+        self._detour_cache: tuple[Any, DetourMap] | None = None
 
     def mechanics(self) -> dict[str, Any] | None:
         """The mechanics the predictor identified from the priors (None when it identifies none):
@@ -248,39 +319,60 @@ class Trial:
         return {**found, "pressure_centre_m": [float(v) for v in now],
                 "pressure_centre_std_m": [float(v) for v in rotate_std(std, turn)]}  # fmt: skip
 
+    def set_target(self, target: Any) -> None:
+        """Aim for `target` ((x, y) or (x, y, θ)); refused in one line (`UnreachableTargetError`)
+        where the object would not fit inside the table's workspace there (at that heading,
+        or at any for a position), or would lie on another object."""
+        target = check_target(target)
+        refuse_unreachable(target, self._outline_about_centroid(),
+                           getattr(self.table, "workspace", None),
+                           getattr(self.table, "obstacle_outlines", lambda: [])())  # fmt: skip
+        self.target = target
+
+    def _outline_about_centroid(self) -> np.ndarray:
+        return self.amap.contacts[:: len(REPRESENTATIVE_ANGLES_DEG)]
+
+    def outline_at(self, pose: np.ndarray) -> np.ndarray:
+        """(K, 2) the object's outline (the map's contour points, in order) placed at table pose
+        `pose` (x, y, θ of its centroid): a target's or a predicted pose's footprint."""
+        ring = self._outline_about_centroid()
+        return np.asarray(pose[:2], float) + ring @ rotation(float(pose[2])).T
+
     @property
     def distance(self) -> float:
-        return float(np.linalg.norm(self.pose[:2] - self.target))
+        return float(np.linalg.norm(self.pose[:2] - self.target[:2]))
+
+    @property
+    def heading_error(self) -> float | None:
+        """The heading still to turn (rad, in (-π, π]); None for a position target."""
+        if len(self.target) < 3:
+            return None
+        return wrap_angle(float(self.target[2] - self.pose[2]))
 
     @property
     def success(self) -> bool:
-        return self.distance < self.config.threshold_m and not self.tipped
+        heading = self.heading_error
+        turned = heading is None or abs(heading) < math.radians(self.config.heading_threshold_deg)
+        return (self.distance < self.config.threshold_m and turned and not self.tipped
+                and not self.collided)  # fmt: skip
 
     @property
     def done(self) -> bool:
-        return self.success or self.tipped or self.steps >= self.config.max_steps
+        return self.success or self.tipped or self.collided or self.steps >= self.config.max_steps
 
     def costs(self) -> np.ndarray:
-        """Every map action's cost now (Eq. 6, or the baseline's first term)."""
-        return costs(self.amap, self.pose, self.target, self.cost_kind, self.config)
+        """Every map action's cost now (Eq. 6, or the baseline's first term; position only)."""
+        return costs(self.amap, self.pose, self.target[:2], self.cost_kind, self.config)
 
     def plan(self) -> PlannedPush:
         """The next push; its costs over the whole map stay in `last_costs` (for the UI). A
         table that knows of other objects (`blocked(starts, ends)`) has the pushes that would
         hit them left out; none left is refused (`PathBlockedError`)."""
-        self.last_costs = self.costs()
-        blocked = getattr(self.table, "blocked", None)
-        if blocked is not None:
-            starts, ends = self.amap.world_paths(self.pose)
-            hits = blocked(starts, ends)
-            if hits.all():
-                raise PathBlockedError(
-                    "every push of the map would hit another object on the table: move the "
-                    "objects apart"
-                )
-            self.last_costs = np.where(hits, np.inf, self.last_costs)
-        index = choose(self.amap, self.pose, self.target, self.rng, self.cost_kind, self.config,
-                       self.last_costs)  # fmt: skip
+        if self.kind == "lookahead":
+            index = self._plan_ahead()
+        else:
+            index = self._plan_greedy()
+        contact, normal, angle = self.amap.world(index, self.pose)
         contact, normal, angle = self.amap.world(index, self.pose)
         actions = make_actions(contact[None], normal[None], np.array([angle]), PUSH_LENGTH_M)
         R = rotation(float(self.pose[2]))
@@ -289,12 +381,88 @@ class Trial:
                            np.r_[R @ mean[:2], mean[2]], np.r_[rotate_std(std[:2], R), std[2]],
                            float(self.last_costs[index]))  # fmt: skip
 
+    def _plan_greedy(self) -> int:
+        self.last_costs = self.costs()
+        blocked = getattr(self.table, "blocked", None)
+        if blocked is not None:
+            starts, ends = self.amap.world_paths(self.pose)
+            hits = blocked(starts, ends, self._turns())
+            if hits.all():
+                raise PathBlockedError(
+                    "every push of the map would hit another object on the table: move the "
+                    "objects apart"
+                )
+            if hits.any() and hits[int(np.argmin(self.last_costs))]:
+                self.refused += 1  # the push it would have made is left out
+            self.last_costs = np.where(hits, np.inf, self.last_costs)
+        return choose(self.amap, self.pose, self.target[:2], self.rng, self.cost_kind,
+                      self.config, self.last_costs)  # fmt: skip
+
+    def _detour(self, outlines: list[np.ndarray], config: LookaheadConfig) -> DetourMap:
+        """The way round the other objects to the target, made again when they or it move."""
+        key = (tuple(np.round(self.target[:2], 3)),
+               tuple(np.round(np.vstack(outlines), 2).ravel()))  # fmt: skip
+        if self._detour_cache is None or self._detour_cache[0] != key:
+            ring = self.amap.contacts
+            grow = float(np.linalg.norm(ring, axis=1).mean()) + config.clearance_m
+            self._detour_cache = (key, DetourMap(self.target, self.pose, outlines, grow))
+        return self._detour_cache[1]
+
+    def _turns(self) -> np.ndarray:
+        """How far each map action may turn the object (rad): its predicted turn and
+        `TURN_STDS` of its std, for the obstacle check."""
+        return np.abs(self.amap.mean[:, 2]) + TURN_STDS * self.amap.std[:, 2]
+
+    def _plan_ahead(self) -> int:
+        """The first push of the best sequence; a first push the table's exact obstacle check
+        refuses is left out and the search run again."""
+        outlines = getattr(self.table, "obstacle_outlines", lambda: [])()
+        config = self.lookahead_config
+        tip = getattr(self.table, "tip_radius", None)
+        if tip is not None:
+            config = replace(config, tip_radius_m=float(tip))
+        search = Lookahead(self.amap, config, ClearanceMap(outlines) if outlines else None,
+                           getattr(self.table, "workspace", None),
+                           self._detour(outlines, config) if outlines else None)  # fmt: skip
+        blocked = getattr(self.table, "blocked", None) if outlines else None
+        exclude = np.zeros(len(self.amap.angles), bool)
+        checked = np.zeros(len(self.amap.angles), bool)
+        for _ in range(MAX_REPLANS):
+            sequence, scores = search.plan(self.pose, self.target, exclude)
+            if sequence is None:
+                raise PathBlockedError(
+                    "no push keeps the object inside the workspace and clear of the other "
+                    "objects on the table: move them apart or choose another target"
+                )
+            first = sequence.indices[0]
+            if blocked is None or checked[first]:
+                break
+            # the exact check, on the best first pushes at once (one shapely test each)
+            order = np.argsort(scores)
+            batch = order[np.isfinite(scores[order]) & ~checked[order]][:REPLAN_BATCH]
+            starts, ends = self.amap.world_paths(self.pose)
+            hits = blocked(starts[batch], ends[batch], self._turns()[batch])
+            checked[batch] = True
+            exclude[batch[hits]] = True
+            if not exclude[first]:
+                break
+            self.refused += 1
+        else:
+            raise PathBlockedError(f"the obstacle check refused the planner's best pushes "
+                                   f"{MAX_REPLANS} times: move the objects apart")  # fmt: skip
+        self.sequence = sequence
+        self.last_costs = np.where(exclude, np.inf, scores)
+        return first
+
     def execute(self, planned: PlannedPush) -> np.ndarray:
         """Push, look, and return the new pose. A push that tips the object fails the trial."""
         if self.done:
             raise InvalidInputError("the trial is over: nothing more to push")
         try:
             self.table.push(planned.contact, planned.normal, planned.angle, PUSH_LENGTH_M)
+        except ObstacleContactError:  # it hit another object: the trial fails
+            self.collided = True
+            raise
         except SimulationError:  # tipped by the planner's push: the trial fails
             self.tipped = True
             self.steps = self.config.max_steps
@@ -322,8 +490,11 @@ class Trial:
 
     def result(self) -> TrialResult:
         pushes = self.steps if self.success else self.config.max_steps
+        heading = self.heading_error
         return TrialResult(self.success, pushes, self.moved, self.distance, self.path,
-                           tipped=self.tipped)  # fmt: skip
+                           tipped=self.tipped,
+                           final_heading_error_rad=None if heading is None else abs(heading),
+                           collided=self.collided, refused=self.refused)  # fmt: skip
 
 
 def run_trial(
@@ -334,13 +505,18 @@ def run_trial(
     kind: str = "proposed",
     config: PlannerConfig = DEFAULT_CONFIG,
     update_priors: bool = False,
+    lookahead: LookaheadConfig = DEFAULT_LOOKAHEAD,
+    before_pushing: Callable[[Trial], None] | None = None,
 ) -> TrialResult:
-    """Priors, the map, then push until within `threshold_m` of `target` or `max_steps` pushes
-    (see `Trial` for the arguments)."""
+    """Priors, the map, then push until at `target` or `max_steps` pushes (see `Trial` for the
+    arguments); `before_pushing(trial)` runs once the priors are done (the evaluation places
+    an obstacle there)."""
     if kind not in PLANNERS:
         raise InvalidInputError(f"unknown planner {kind!r}; one of {', '.join(PLANNERS)}")
     trial = Trial(table, predictor, collect_priors(table, rng), target, rng, kind, config,
-                  update_priors)  # fmt: skip
+                  update_priors, lookahead)  # fmt: skip
+    if before_pushing is not None:
+        before_pushing(trial)
     while not trial.done:
         try:
             trial.execute(trial.plan())

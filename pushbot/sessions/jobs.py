@@ -15,7 +15,7 @@ import numpy as np
 from calibration.errors import ChoiceError
 from hardware.config import RigConfig
 from hardware.errors import TablePlaneError
-from pushbot.errors import ObjectUnfitError
+from pushbot.errors import ObjectUnfitError, UnreachableTargetError
 from pushbot.planning.rig_table import RigTable
 from pushbot.rig.build import build_rig, camera_mount, load_rig_config
 from pushbot.sessions.log import SessionLog
@@ -54,8 +54,9 @@ def recorded_rig(
     `unit`, all closed whatever happens (a new directory refused for its object: removed)."""
     # a new directory whose object is refused at the first look (too flat or too tall for the
     # pusher, one of several and none chosen, none at the point chosen, a table plane off the
-    # config) is removed again
-    with removed_if_new(out, (ObjectUnfitError, ChoiceError, TablePlaneError)):
+    # config, a target it cannot reach) is removed again
+    with removed_if_new(out, (ObjectUnfitError, ChoiceError, TablePlaneError,
+                              UnreachableTargetError)):  # fmt: skip
         rig, table = connected_table(config)
         recorder = Recorder(out / "recording.rrd", f"{kind}-{out.name}", rig.config.safety)
         progress = ProgressObserver(total, unit)
@@ -109,6 +110,7 @@ def trial_job(
     model: str | None = None,
     nominal_mount: bool = False,
     model_std: Path | None = None,
+    heading_threshold_deg: float = 10.0,
 ) -> dict[str, Any]:
     """A recorded planning trial in `out` from the priors in `priors_dir`; its result
     (`model_std`: the physics model's std constants, from `calibrate model-std`)."""
@@ -120,7 +122,8 @@ def trial_job(
     priors = open_priors(priors_dir)
     predictor = load_predictor(model, checkpoint, model_std)  # a bad file: nothing made yet
     prepare_session(out, "trial", resume)
-    settings = replace(DEFAULT_CONFIG, max_steps=max_steps, threshold_m=threshold)
+    settings = replace(DEFAULT_CONFIG, max_steps=max_steps, threshold_m=threshold,
+                       heading_threshold_deg=heading_threshold_deg)  # fmt: skip
     with recorded_rig(rig_config, out, "trial", max_steps, "trial pushes") as (
         table, recorder, progress,
     ):  # fmt: skip
@@ -139,9 +142,24 @@ def trial_job(
         "success": trial.success,
         "pushes": trial.steps,
         "final_error_m": trial.distance,
-        "target": trial.target.tolist(),
+        **trial_summary(trial),
         "identified": trial.mechanics(),
         "recording": str(recorder.path),
+    }
+
+
+def trial_summary(trial: Any) -> dict[str, Any]:
+    """A trial's target and what it asked, for `--json`: the target (x, y[, θ rad]), its
+    heading in degrees, the final heading error, both thresholds and the planner used."""
+    heading = trial.heading_error
+    return {
+        "target": trial.target.tolist(),
+        "target_heading_deg": float(np.degrees(trial.target[2])) if len(trial.target) > 2
+        else None,
+        "final_heading_error_deg": None if heading is None else float(np.degrees(abs(heading))),
+        "threshold_m": trial.config.threshold_m,
+        "heading_threshold_deg": trial.config.heading_threshold_deg,
+        "planner": trial.kind,
     }
 
 

@@ -18,10 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from hardware.errors import PushbotError
+from hardware.errors import InvalidInputError, PushbotError
 from pushbot.planning.planner import DEFAULT_CONFIG, PlannerConfig
 from pushbot.planning.rig_table import RigTable
-from pushbot.planning.trial import Trial
+from pushbot.planning.trial import Trial, check_target
 from pushbot.rig.build import camera_mount
 from pushbot.sessions.log import META_FILE
 from pushbot.sessions.observers import Observer, Observers
@@ -82,7 +82,7 @@ class Operator:
         self.observer = Observers([self.recorder, _TrialWatch(self), *(observers or [])])
         self.checkpoints = checkpoints or {PHYSICS: None, SHIPPED: None}
         self.model = next(iter(self.checkpoints))
-        self.planner = "proposed"
+        self.planner = "auto"  # the paper's for a position on a clear table, else lookahead
         self.pushes, self.seed, self.config = pushes, seed, config
         self.target: np.ndarray | None = None
         self.trial: Trial | None = None
@@ -202,9 +202,9 @@ class Operator:
                 self.trials += 1
             directory = self.root / f"trial-{self.trials}"
             self.recorder.start_trial(self._pushes_recorded)
-            target = f"{self.target[0]},{self.target[1]}"
-            x, y = self.target
-            self.say(f"trial {self.trials}: planning to ({x:.3f}, {y:.3f}) m with {self.planner}")
+            target = target_spec(self.target)
+            self.say(f"trial {self.trials}: planning to {target_text(self.target)} with "
+                     f"{self.planner}")  # fmt: skip
             try:
                 log, trial = trial_session(self.table, predictor, priors, directory, target,
                                            planner=self.planner, config=self.config,
@@ -328,16 +328,24 @@ class Operator:
 
         return self._submit(OperatorState.LOOKING, work)
 
-    def set_target(self, xy: np.ndarray) -> bool:
-        """A new target (table frame), refused outside the workspace; a trial under way takes
-        it between pushes (and records it)."""
+    def set_target(self, target: np.ndarray | tuple[float, ...]) -> bool:
+        """A new target (table frame): (x, y), or (x, y, θ) with the object's heading (rad);
+        refused outside the workspace. A trial under way takes it between pushes (and records
+        it)."""
         limits = self.rig.config.safety
         (x0, y0, _), (x1, y1, _) = limits.workspace_min, limits.workspace_max
-        x, y = float(xy[0]), float(xy[1])
+        try:
+            goal = check_target(target).copy()  # its own: the heading is wrapped in place
+        except InvalidInputError as exc:
+            self.say(f"target refused: {exc}")
+            return False
+        x, y = float(goal[0]), float(goal[1])
         if not (x0 <= x <= x1 and y0 <= y <= y1):
             self.say(f"target ({x:.3f}, {y:.3f}) is outside the workspace: unreachable")
             return False
-        self.target = np.array([x, y])  # a trial under way takes it before its next push
+        if len(goal) == 3:
+            goal[2] = math.remainder(float(goal[2]), math.tau)  # in [-π, π]
+        self.target = goal  # a trial under way takes it before its next push
         return True
 
     def close(self) -> None:
@@ -356,6 +364,18 @@ class _TrialWatch(Observer):
 
     def on_map(self, trial: Trial) -> None:
         self.operator.trial = trial
+
+
+def target_spec(target: np.ndarray) -> str:
+    """The trial session's `X,Y` (metres) or `X,Y,DEG` (and the heading in degrees)."""
+    spec = f"{float(target[0])},{float(target[1])}"
+    return spec + (f",{math.degrees(float(target[2]))}" if len(target) == 3 else "")
+
+
+def target_text(target: np.ndarray) -> str:
+    """A target as the log and the panel print it: `(x, y) m` and, for a pose, its heading."""
+    text = f"({float(target[0]):.3f}, {float(target[1]):.3f}) m"
+    return text + (f", heading {math.degrees(float(target[2])):.0f}°" if len(target) == 3 else "")
 
 
 def _fresh(path: Path) -> Path:

@@ -5,10 +5,14 @@ Entities (base frame, metres):
 
 ```
 world/table, world/points, world/object/outline, world/target, world/tool_path
+world/target/outline         a pose target: the object's outline placed at it (red)
+world/plan/ghosts            the lookahead's planned sequence: the object's outline at each
+                             predicted pose (faded orange), at every plan
 world/heatmap                the map's contacts coloured by cost (dark = best)
 world/actions/representative, world/actions/efficient, world/actions/chosen   pusher paths
 camera/colour, camera/mask, depth, topdown/mask
 outcome/{predicted,measured}/{dx_mm,dy_mm,dtheta_deg}, cost/chosen, distance_to_target_mm
+heading_error_deg            a pose target: the heading still to turn after each push (signed)
 push/summary                 one row per push (read back by `pushbot review --summary`)
 log                          text messages
 ```
@@ -35,6 +39,12 @@ from pushbot.sessions.log import SessionLog
 from pushbot.sessions.observers import Look, Observer
 
 SUMMARY_ENTITY = "/push/summary"
+TARGET_OUTLINE_ENTITY = "world/target/outline"
+GHOSTS_ENTITY = "world/plan/ghosts"
+HEADING_ERROR_ENTITY = "heading_error_deg"
+TARGET_RGB = [255, 0, 0]
+GHOST_RGBA = [255, 140, 0, 90]  # the object's orange, faded
+TARGET_LIFT_M, GHOST_LIFT_M = 0.003, 0.0025  # above the table, under the pushes' arrows
 SUMMARY_COLUMNS = ("push", "phase", "index", "angle_deg", "predicted_dx", "predicted_dy",
                    "predicted_dtheta_deg", "measured_dx", "measured_dy", "measured_dtheta_deg",
                    "cost", "distance_m", "interrupted")  # fmt: skip
@@ -59,6 +69,7 @@ def blueprint() -> Any:
                     rrb.TimeSeriesView(
                         origin="/distance_to_target_mm", name="distance to target (mm)"
                     ),
+                    rrb.TimeSeriesView(origin="/heading_error_deg", name="heading error (°)"),
                     rrb.TimeSeriesView(origin="/cost", name="cost of the chosen push"),
                     rrb.TimeSeriesView(origin="/prediction", name="prediction error (mm, °)"),
                 ),
@@ -94,6 +105,7 @@ class Recorder(Observer):
         self.tally = PredictionTally()
         self._arrows: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {
             "measured": [], "predicted": []}  # fmt: skip
+        self._ghosts = False  # whether planned ghosts are on the recording now
         # masks: the background clear, the object a translucent orange over the camera image
         self.rec.log(
             "/",
@@ -146,16 +158,44 @@ class Recorder(Observer):
             )
 
     def on_map(self, trial: Trial) -> None:
-        rr = self.rr
+        rr, target = self.rr, trial.target
+        heading = f" · heading {math.degrees(target[2]):.0f}°" if len(target) == 3 else ""
         self.rec.log(
             "world/target",
             rr.Points3D(
-                [[*trial.target, self.table_z + 0.003]],
+                [[*target[:2], self.table_z + 0.003]],
                 colors=[[255, 0, 0]],
                 radii=0.01,
-                labels=["target"],
+                labels=[f"target{heading}"],
             ),
         )
+        if len(target) == 3:  # the object's footprint at the pose it should end at
+            ring = self._closed(trial.outline_at(target), TARGET_LIFT_M)
+            strips = rr.LineStrips3D([ring], colors=[TARGET_RGB], radii=0.0015)
+            self.rec.log(TARGET_OUTLINE_ENTITY, strips)
+        else:  # a position target (perhaps after a pose): no footprint
+            self.rec.log(TARGET_OUTLINE_ENTITY, rr.Clear(recursive=False))
+        self._log_ghosts(None)  # a new trial or target: the last plan's sequence is stale
+
+    def _closed(self, ring: np.ndarray, lift: float) -> np.ndarray:
+        """(K+1, 3) a table-frame outline (K, 2), closed and `lift` above the table."""
+        ring = np.asarray(ring, dtype=float)
+        closed = np.vstack([ring, ring[:1]])
+        return np.c_[closed, np.full(len(closed), self.table_z + lift)]
+
+    def _log_ghosts(self, trial: Trial | None) -> None:
+        """The planned sequence's predicted footprints (cleared when there is none)."""
+        sequence = None if trial is None else trial.sequence
+        if sequence is None:
+            if self._ghosts:
+                self.rec.log(GHOSTS_ENTITY, self.rr.Clear(recursive=False))
+            self._ghosts = False
+            return
+        rings = [self._closed(trial.outline_at(pose), GHOST_LIFT_M) for pose in sequence.poses]
+        labels = [f"after push {k + 1}" for k in range(len(rings))]
+        self.rec.log(GHOSTS_ENTITY, self.rr.LineStrips3D(rings, colors=[GHOST_RGBA],
+                                                         radii=0.001, labels=labels))  # fmt: skip
+        self._ghosts = True
 
     def on_plan(self, step: int, trial: Trial, planned: Any) -> None:
         rr = self.rr
@@ -191,6 +231,7 @@ class Recorder(Observer):
             rr.Arrows3D(origins=[start], vectors=[end - start], colors=[[255, 0, 0]], radii=0.003),
         )
         self.rec.log("cost/chosen", rr.Scalars([planned.cost]))
+        self._log_ghosts(trial)
         mechanics = trial.mechanics()
         if mechanics is not None:  # what the priors identified, where it is on the object now
             x, y = mechanics["pressure_centre_m"]
@@ -220,6 +261,10 @@ class Recorder(Observer):
         distance = float(record.get("distance_m", np.nan))
         if np.isfinite(distance):
             self.rec.log("distance_to_target_mm", rr.Scalars([distance * 1000]))
+        target = record.get("target")  # a trial push's (a replayed one's too)
+        if target is not None and len(target) == 3:  # a pose: the turn still to make (signed)
+            heading = math.remainder(float(target[2]) - float(after[2]), math.tau)
+            self.rec.log(HEADING_ERROR_ENTITY, rr.Scalars([math.degrees(heading)]))
         self.rec.log(
             SUMMARY_ENTITY,
             rr.AnyValues(

@@ -340,19 +340,27 @@ def trial_session(
         goal = target_from_spec(target, current.view.pose, distance, table.rig.config.safety, seed)
         log.append({"kind": "target", "status": "set", "index": 0, "target": goal})
     rng = np.random.default_rng([seed, len(steps)])
-    trial = Trial(table, predictor, priors, goal, rng, planner, config)
+    trial = Trial(table, predictor, priors, goal, rng, planner, config)  # refuses unreachable
     trial.steps = len(steps)
     trial.path = [list(r["after_pose"]) for r in steps]
     obs.on_map(trial)
     index = max([r["index"] for r in steps], default=-1) + 1
     current_path = None
 
+    refused: list[np.ndarray] = []
+
     def retargeted() -> bool:
         """A new target from the operator, taken between pushes and recorded."""
         new = retarget() if retarget is not None else None
-        if new is None or np.allclose(new, trial.target):
+        if new is None or any(len(new) == len(t) and np.allclose(new, t)
+                              for t in (trial.target, *refused)):  # fmt: skip
             return False
-        trial.target = np.asarray(new, dtype=float)
+        try:
+            trial.set_target(new)
+        except InvalidInputError as exc:  # the UI's target is refused: the trial keeps its own
+            refused[:] = [np.asarray(new, dtype=float)]  # said once, until it changes
+            obs.on_message(f"target refused: {exc}")
+            return False
         log.append({"kind": "target", "status": "set", "index": index, "target": trial.target})
         obs.on_map(trial)
         return True

@@ -1,4 +1,6 @@
-"""Planning targets: `X,Y` parsed and checked against the workspace, or chosen at a distance."""
+"""Planning targets: `X,Y[,DEG]` parsed and checked against the workspace, or chosen at a
+distance. DEG is the heading the object should end at: its θ as pushbot tracks it (table frame,
+counter-clockwise from +x; the pose `perceive` and the recordings show)."""
 
 from __future__ import annotations
 
@@ -10,13 +12,25 @@ from hardware.errors import InvalidInputError
 
 
 def parse_target(spec: str, workspace_min: Any, workspace_max: Any) -> np.ndarray:
-    """A `--target X,Y` (table frame, m), refused unless finite and inside the workspace."""
+    """A `--target X,Y` (table frame, m) or `X,Y,DEG` (and the heading, degrees): (x, y) or
+    (x, y, θ rad), refused unless numbers, finite and inside the workspace."""
+    parts = spec.split(",")
+    if len(parts) not in (2, 3):
+        raise InvalidInputError(f"--target must be X,Y in metres or X,Y,DEG (DEG: the heading "
+                                f"in degrees), got {spec!r}")  # fmt: skip
     try:
-        target = np.array([float(v) for v in spec.split(",")])
+        target = np.array([float(v) for v in parts[:2]])
     except ValueError:
-        target = np.zeros(0)
-    if target.shape != (2,):
-        raise InvalidInputError(f"--target must be X,Y in metres, got {spec!r}")
+        raise InvalidInputError(f"--target must be X,Y in metres, got {spec!r}") from None
+    if len(parts) == 3:
+        try:
+            heading = float(parts[2])
+        except ValueError:
+            raise InvalidInputError(f"--target's heading must be a number of degrees, got "
+                                    f"{parts[2].strip()!r}") from None  # fmt: skip
+        if not np.isfinite(heading):
+            raise InvalidInputError("--target's heading must be finite")
+        target = np.r_[target, np.radians(heading)]
     if not np.all(np.isfinite(target)):
         raise InvalidInputError("--target must be finite")
     (x0, y0), (x1, y1) = workspace_min[:2], workspace_max[:2]

@@ -16,7 +16,7 @@ import viser
 from pushbot.planning.trial import PlannedPush, Trial
 from pushbot.sessions.display import PredictionTally, outline
 from pushbot.sessions.observers import Look, Observer
-from pushbot.sessions.operator import Operator
+from pushbot.sessions.operator import Operator, target_text
 from pushbot.ui.camera import CameraView
 from pushbot.ui.panel import Panel
 from pushbot.ui.poller import Poller
@@ -42,28 +42,46 @@ class WebUI(Observer):
         self.tally, self._tally_kind = PredictionTally(), None
         uncertainty = self.panel.uncertainty
         uncertainty.on_update(lambda _: self.scene.show_uncertainty(bool(uncertainty.value)))
+        self.panel.any_heading.on_click(lambda event: self._drop_heading(event.client_id))
         self._poller = Poller(self._refresh, POLL_S, name="pushbot-ui-poll")
 
-    def _set_target(self, client_id: int | None, xy: np.ndarray) -> None:
+    def _set_target(self, client_id: int | None, target: np.ndarray) -> None:
+        """A target from a tab: (x, y), or (x, y, θ) with the heading (rad) its ring gave."""
         if not self.panel.permits(client_id, "set the target"):
             self.scene.place_target(self.operator.target)  # back where the operator has it
             return
-        if self.operator.set_target(xy):
-            self.scene.place_target(xy)
-            self.camera.show_target(xy)
-            self.on_message(f"target set to ({xy[0]:.3f}, {xy[1]:.3f}) m")
+        if self.operator.set_target(target):
+            goal = self.operator.target
+            self.scene.place_target(goal)
+            self.camera.show_target(goal)
+            self.on_message(f"target set to {target_text(goal)}")
         else:  # refused (off the workspace): a dragged marker goes back to the operator's target
             self.scene.place_target(self.operator.target)
+
+    def _drop_heading(self, client_id: int | None) -> None:
+        """The panel's "any heading": the target becomes its position only."""
+        target = self.operator.target
+        if target is None or len(target) < 3:
+            self.on_message("the target has no heading to drop")
+            return
+        self._set_target(client_id, target[:2])
+
+    def _keeping_heading(self, xy: np.ndarray) -> np.ndarray:
+        """A clicked point as the target, with the heading the target has (if any)."""
+        target = self.operator.target
+        if target is None or len(target) < 3:
+            return np.asarray(xy, dtype=float)[:2]
+        return np.r_[np.asarray(xy, dtype=float)[:2], target[2]]
 
     def _clicked(self, client_id: int | None, xy: np.ndarray) -> None:
         """A click on an object the last look saw chooses it (when no job runs); elsewhere it
         sets the target."""
         operator = self.operator
         if operator.object_at(xy):
-            if self.panel.permits(client_id, "choose the object"):
-                operator.choose_object(xy)  # refused in the log while a job runs
-            return
-        self._set_target(client_id, xy)
+            if self.panel.permits(client_id, "choose the object") and operator.choose_object(xy):
+                self.scene.forget_trial()  # another object: its footprint from its looks
+            return  # (refused in the log while a job runs)
+        self._set_target(client_id, self._keeping_heading(xy))
 
     def _join_clicked(self, client_id: int | None, xy: np.ndarray) -> None:
         """A Shift-click (or Ctrl-click) on a piece joins it to the object being pushed (one
@@ -71,8 +89,10 @@ class WebUI(Observer):
         if not self.operator.object_at(xy):
             self._clicked(client_id, xy)
             return
-        if self.panel.permits(client_id, "join a piece to the object"):
-            self.operator.join_object(xy)  # refused in the log while a job runs
+        if not self.panel.permits(client_id, "join a piece to the object"):
+            return
+        if self.operator.join_object(xy):  # (refused in the log while a job runs)
+            self.scene.forget_trial()  # a bigger object: its footprint from its looks
 
     def _show_candidates(self) -> None:
         """The objects of the latest look other than the pushed one (all of them when none
@@ -111,7 +131,7 @@ class WebUI(Observer):
     def on_map(self, trial: Trial) -> None:
         self.tally, self._tally_kind = PredictionTally(), "plan"  # a new trial: its own tally
         self.panel.prediction.content = self.tally.text()
-        self.scene.place_target(trial.target)
+        self.scene.show_trial(trial)  # (again for a new target: the ghosts were toward the old)
         self.camera.show_target(trial.target)
 
     def on_plan(self, step: int, trial: Trial, planned: PlannedPush) -> None:

@@ -2,9 +2,10 @@
 
 `camera_overlay` draws (pure, no viser): the chosen object's mask outline (magenta, as
 `pushbot perceive`'s overlay.png), the next push as an arrow (red, as in the 3D scene) and the
-target (a red ring with a cross) where it is in view. Pushes and targets are table-frame (x, y)
-on the table surface, projected through T_world_table, the camera's pose (base = world) and
-the pinhole intrinsics (lens distortion is ignored).
+target (a red ring with a cross; for a pose, a tick toward its heading) where it is in view.
+Pushes and targets are table-frame (x, y) (a target may be (x, y, θ)) on the table surface,
+projected through T_world_table, the camera's pose (base = world) and the pinhole intrinsics
+(lens distortion is ignored).
 `CameraView` shows it in the panel and on a frustum at the camera's pose in the 3D scene.
 """
 
@@ -28,6 +29,7 @@ OTHERS_RGB = (0, 200, 255)  # the objects not pushed
 PUSH_RGB = (255, 0, 0)
 TARGET_RGB = (230, 30, 30)
 HALO_RGB = (0, 0, 0)  # under the arrow and the target, so they read on any background
+HEADING_TICK_M = 0.04  # a pose target's tick: this long on the table, toward its heading
 FRUSTUM_DEPTH_M = 0.06  # the scene's frustum: its image this far in front of the camera
 PLACEHOLDER_SIZE = (640, 480)  # width, height (the sim camera's; replaced at the first look)
 
@@ -95,13 +97,20 @@ def camera_overlay(
         return np.round(np.clip(uv, -limit, limit)).astype(int)
 
     if target is not None:
-        p = pixels([target])
+        goal = np.asarray(target, dtype=float)
+        points = [goal[:2]]
+        if len(goal) == 3:  # a pose: where its heading points, on the table
+            points.append(goal[:2] + HEADING_TICK_M * np.array([np.cos(goal[2]), np.sin(goal[2])]))
+        p = pixels(points)
         if p is not None:
             c, r = (int(p[0, 0]), int(p[0, 1])), 4 * thick
             for rgb, t in ((HALO_RGB, thick + 2), (TARGET_RGB, thick)):
                 cv2.circle(out, c, r, rgb, t, cv2.LINE_AA)
                 cv2.line(out, (c[0] - 2 * r, c[1]), (c[0] + 2 * r, c[1]), rgb, t, cv2.LINE_AA)
                 cv2.line(out, (c[0], c[1] - 2 * r), (c[0], c[1] + 2 * r), rgb, t, cv2.LINE_AA)
+                if len(p) == 2:
+                    tip = (int(p[1, 0]), int(p[1, 1]))
+                    cv2.line(out, c, tip, rgb, t + 1, cv2.LINE_AA)
     if push is not None:
         p = pixels([push[0], push[1]])
         if p is not None:
@@ -175,10 +184,10 @@ class CameraView:
             self._target = None if target is None else np.asarray(target, float)
             self._redraw()
 
-    def show_target(self, xy: XY | None) -> None:
-        """The target (None: none) over the latest look's image."""
+    def show_target(self, target: XY | None) -> None:
+        """The target, (x, y) or (x, y, θ) (None: none), over the latest look's image."""
         with self._lock:
-            self._target = None if xy is None else np.asarray(xy, float)
+            self._target = None if target is None else np.asarray(target, float)
             self._redraw()
 
     def _redraw(self) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -10,8 +11,9 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import viser
 
 from hardware.types import ToolPose
+from pushbot.model.catalogue import TRIAL_PLANNERS
 from pushbot.sessions.display import mechanics_text
-from pushbot.sessions.operator import Operator, OperatorState
+from pushbot.sessions.operator import Operator, OperatorState, target_text
 from pushbot.ui.server import TokenGate
 
 if TYPE_CHECKING:
@@ -45,7 +47,11 @@ class Panel:
                 "Model", tuple(operator.checkpoints)
             )
             self.planner: viser.GuiDropdownHandle[str] = gui.add_dropdown(
-                "Planner", ("proposed", "baseline")
+                "Planner", TRIAL_PLANNERS, initial_value=operator.planner
+            )
+            #: the target's heading dropped: any heading will do (turn its ring to set one)
+            self.any_heading: viser.GuiButtonHandle = gui.add_button(
+                "Target: any heading", color="gray"
             )
             self.plan: viser.GuiButtonHandle = gui.add_button("Plan", color="indigo")
             self.step: viser.GuiButtonHandle = gui.add_button("Step", color="green")
@@ -143,12 +149,15 @@ def status_text(op: Operator, pose: ToolPose) -> str:
         f"calibration: {calibration(op)}",
     ]
     if op.target is not None:
-        lines.append(f"target: ({op.target[0]:.3f}, {op.target[1]:.3f}) m")
+        lines.append(f"target: {target_text(op.target)}" +
+                     ("" if len(op.target) == 3 else ", any heading"))  # fmt: skip
     trial = op.trial
     if trial is not None:
+        heading = trial.heading_error
+        turn = "" if heading is None else f", heading error {math.degrees(heading):+.0f}°"
         lines.append(
             f"trial: {trial.steps} push{'' if trial.steps == 1 else 'es'}, "
-            f"{trial.distance * 1000:.0f} mm to go" + (" · reached" if trial.success else "")
+            f"{trial.distance * 1000:.0f} mm to go{turn}" + (" · reached" if trial.success else "")
         )
         mechanics = trial.mechanics()
         if mechanics is not None:

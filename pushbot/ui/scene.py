@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -15,8 +16,31 @@ from pushbot.sessions.observers import Look
 from pushbot.ui.camera import OTHERS_RGB
 
 TARGET_LIFT_M = 0.004  # heights above the table, so nothing flickers into its surface
+GHOST_LIFT_M = 0.005
 NEXT_LIFT_M = 0.006
 HISTORY_LIFT_M = 0.008
+TARGET_RGB = (230, 30, 30)  # a pose target's footprint
+ANY_HEADING_RGB = (240, 170, 170)  # a position target's: at the object's heading, faded
+GHOST_RGB = (255, 175, 70)  # the planned sequence's footprints: the object's orange, lighter
+#: A dragged target whose ring turned more than this (from where the scene put it) is a pose.
+ROTATED_RAD = math.radians(0.5)
+
+
+def yaw_quaternion(theta: float) -> tuple[float, float, float, float]:
+    """wxyz of a turn by `theta` (rad) about the table's z."""
+    return (math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2))
+
+
+def quaternion_yaw(wxyz: Any) -> float:
+    """The turn about z (rad, in [-π, π]) of a rotation wxyz (a turn about z only, here)."""
+    w, x, y, z = (float(v) for v in wxyz)
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def ring_segments(ring: np.ndarray, z: float) -> np.ndarray:
+    """(K, 2, 3) the segments of a closed outline (K, 2 points, not repeated) at height z."""
+    ring = np.c_[np.asarray(ring, float).reshape(-1, 2), np.full(len(ring), z)]
+    return np.stack([ring, np.roll(ring, -1, axis=0)], axis=1)
 
 
 class Scene:
@@ -62,17 +86,29 @@ class Scene:
         self.tool: viser.FrameHandle = scene.add_frame(
             "/pusher", axes_length=0.06, axes_radius=0.004
         )
+        # dragged on the table (x, y) and turned by its ring about z: the only rotator drei's
+        # pivot controls show with the x and y axes active and z not
         self.target: viser.TransformControlsHandle = scene.add_transform_controls(
             "/target",
             scale=0.12,
             position=(cx, cy, z + TARGET_LIFT_M),
-            disable_rotations=True,
+            disable_rotations=False,
             active_axes=(True, True, False),
             visible=False,
         )
         self.target_marker: viser.IcosphereHandle = scene.add_icosphere(
-            "/target/marker", radius=0.012, color=(230, 30, 30)
+            "/target/marker", radius=0.012, color=TARGET_RGB
         )
+        #: The object's footprint at the target, in the target's frame (it turns with the ring).
+        self.target_outline: viser.LineSegmentsHandle = scene.add_line_segments(
+            "/target/outline", np.zeros((1, 2, 3)), colors=TARGET_RGB, thickness=0.003,
+            visible=False,
+        )  # fmt: skip
+        #: The lookahead's planned sequence: the object's footprint after each planned push.
+        self.ghosts: viser.LineSegmentsHandle = scene.add_line_segments(
+            "/plan/ghosts", np.zeros((1, 2, 3)), colors=GHOST_RGB, thickness=0.002,
+            visible=False,
+        )  # fmt: skip
         self.heatmap: viser.PointCloudHandle = scene.add_point_cloud(
             "/heatmap", np.zeros((1, 3), np.float32), np.zeros((1, 3), np.uint8), point_size=0.006
         )
@@ -103,6 +139,12 @@ class Scene:
         self._plan: tuple[Trial, PlannedPush] | None = None
         self.uncertainty = False  # the heatmap shows cost (False) or uncertainty (True)
         self._scene = scene
+        self._target: np.ndarray | None = None  # the target placed: (x, y) or (x, y, θ)
+        self._placed_heading = 0.0  # the turn the scene gave the target's control (rad)
+        self._heading = 0.0  # the object's heading at the latest look (rad)
+        #: the object's outline about its centroid, in its own axes: (K, 2)
+        self._footprint: np.ndarray | None = None
+        self._trial: Trial | None = None  # the trial whose map gives the footprint, if any
 
     def on_pick(
         self,
@@ -110,7 +152,8 @@ class Scene:
         click: Callable[[int, np.ndarray], None] | None = None,
         join: Callable[[int, np.ndarray], None] | None = None,
     ) -> None:
-        """Call `pick(client_id, xy)` when a tab drops the target, `click(client_id, xy)`
+        """Call `pick(client_id, target)` when a tab drops the target: (x, y), or (x, y, θ) once
+        its ring was turned (or the target already had a heading); `click(client_id, xy)`
         (default: `pick`) when it clicks the table, and `join(client_id, xy)` (default:
         `click`) when it clicks with Shift (or Ctrl / Cmd) held."""
         clicked = click or pick
@@ -120,7 +163,12 @@ class Scene:
         def _(event: viser.TransformControlsEvent) -> None:
             if event.phase == "end" or event.phase is None:
                 x, y, _ = event.target.position
-                pick(event.client_id, np.array([x, y]))
+                heading = quaternion_yaw(event.target.wxyz)
+                turned = abs(math.remainder(heading - self._placed_heading, math.tau))
+                if turned > ROTATED_RAD or self.target_heading is not None:
+                    pick(event.client_id, np.array([x, y, heading]))
+                else:
+                    pick(event.client_id, np.array([x, y]))
 
         def table_point(event: viser.SceneClickEvent) -> np.ndarray | None:
             o, d = np.asarray(event.ray_origin), np.asarray(event.ray_direction)
@@ -145,11 +193,46 @@ class Scene:
                                                  for r in rings])  # fmt: skip
         self.others.visible = bool(rings)
 
-    def place_target(self, xy: np.ndarray | tuple[float, float] | None) -> None:
-        """The target marker at xy (hidden for None)."""
-        if xy is not None:
-            self.target.position = (float(xy[0]), float(xy[1]), self.table_z + TARGET_LIFT_M)
-        self.target.visible = xy is not None
+    @property
+    def target_heading(self) -> float | None:
+        """The placed target's heading (rad); None for a position target or none."""
+        target = self._target
+        return None if target is None or len(target) < 3 else float(target[2])
+
+    def place_target(self, target: np.ndarray | tuple[float, ...] | None) -> None:
+        """The target at (x, y), turned to θ for a pose (x, y, θ), else to the object's
+        heading; with the object's footprint on it once known. None hides it."""
+        self._target = None if target is None else np.array(target, dtype=float)
+        if target is not None:
+            self.target.position = (float(target[0]), float(target[1]),
+                                    self.table_z + TARGET_LIFT_M)  # fmt: skip
+            self._turn_target()
+        self.target.visible = target is not None
+
+    def _turn_target(self) -> None:
+        """The target's control turned to its heading (the object's, for a position target)
+        and its footprint drawn (solid for a pose, faded for any heading)."""
+        heading = self.target_heading
+        self._placed_heading = self._heading if heading is None else heading
+        self.target.wxyz = yaw_quaternion(self._placed_heading)
+        if self._footprint is not None:
+            self.target_outline.points = ring_segments(self._footprint, 0.0)  # its own frame
+            rgb = TARGET_RGB if heading is not None else ANY_HEADING_RGB
+            self.target_outline.colors = np.array(rgb, np.uint8)
+        self.target_outline.visible = self._footprint is not None
+
+    def show_trial(self, trial: Trial) -> None:
+        """A new trial (or target): its map's outline is the footprint, its target placed, the
+        last plan's ghosts gone."""
+        self._trial = trial
+        self._footprint = trial.outline_at(np.zeros(3))
+        self._heading = float(trial.pose[2])
+        self.ghosts.visible = False
+        self.place_target(trial.target)
+
+    def forget_trial(self) -> None:
+        """Another object (or one joined from pieces): the footprint follows the looks again."""
+        self._trial = None
 
     def show_look(self, look: Look) -> None:
         """The camera's points, the object's outline and its pose frame."""
@@ -162,7 +245,13 @@ class Scene:
         self.outline.points = np.stack([ring[:-1], ring[1:]], axis=1)
         x, y, th = (float(v) for v in look.view.pose)
         self.object_frame.position = (x, y, self.table_z + 0.003)
-        self.object_frame.wxyz = (np.cos(th / 2), 0.0, 0.0, np.sin(th / 2))
+        self.object_frame.wxyz = yaw_quaternion(th)
+        self._heading = th
+        if self._trial is None:  # no map yet: the footprint is the outline seen, in its axes
+            c, s_ = math.cos(th), math.sin(th)
+            self._footprint = (ring[:-1, :2] - [x, y]) @ np.array([[c, -s_], [s_, c]])
+        if self._target is not None and (self._trial is None or self.target_heading is None):
+            self._turn_target()  # a new footprint, or a position target at the new heading
 
     def show_plan(self, trial: Trial, planned: PlannedPush) -> None:
         """The affordance heatmap, the efficient actions and the next push."""
@@ -175,12 +264,24 @@ class Scene:
         self.efficient.points = np.stack([g.starts[eff], g.ends[eff]], axis=1)
         z = self.table_z + NEXT_LIFT_M
         self.next_push.points = np.array([[[*planned.start, z], [*planned.end, z]]])
+        self.show_ghosts(trial)
         mechanics = trial.mechanics()
         if mechanics is not None:  # the identified pressure centre, a marker on the object
             x, y = mechanics["pressure_centre_m"]
             lift = max(self._top_z, self.table_z + NEXT_LIFT_M) + 0.004  # on top of the object
             self.pressure_centre.position = (x, y, lift)
         self.pressure_centre.visible = mechanics is not None
+
+    def show_ghosts(self, trial: Trial) -> None:
+        """The trial's planned sequence (the lookahead's) as the object's footprint at each
+        predicted pose, faded; hidden for a greedy planner's single push."""
+        sequence = trial.sequence
+        if sequence is not None and len(sequence.poses):
+            z = self.table_z + GHOST_LIFT_M
+            self.ghosts.points = np.concatenate(
+                [ring_segments(trial.outline_at(pose), z) for pose in sequence.poses]
+            )
+        self.ghosts.visible = sequence is not None and len(sequence.poses) > 0
 
     def show_uncertainty(self, on: bool) -> None:
         """Colour the heatmap by uncertainty (or by cost), redrawing the last plan."""
