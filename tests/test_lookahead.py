@@ -197,3 +197,65 @@ def test_the_lookahead_goes_round_an_object_on_the_straight_path():
     assert straight and trial.success and not trial.collided
     assert np.linalg.norm(truth[:2] - target) < 0.03
     assert table.min_clearance_m > 0.0
+
+
+def test_a_trial_target_that_is_no_pose_or_that_the_object_cannot_reach_is_refused(
+    prior_session, tmp_path, capsys
+):
+    """One line, exit code 2, no trial directory left: a heading that is not a number (before
+    anything connects), and a target inside the workspace where the object itself would not
+    fit (after the first look, before any push)."""
+    from pushbot.cli import main
+
+    for spec, message in (("0.40,0.05,north", "heading must be a number of degrees"),
+                          ("0.595,0.0", "does not fit inside the workspace")):  # fmt: skip
+        out = tmp_path / "trial"
+        code = main(["trial", "--config", "configs/sim.yaml", "--priors", str(prior_session),
+                     "--out", str(out), "--target", spec])  # fmt: skip
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and message in err and len(err.splitlines()) == 1, err
+        assert not out.exists()
+
+
+@pytest.mark.slow
+def test_a_trial_to_a_pose_on_the_simulated_rig_reports_its_heading(prior_session, tmp_path):
+    import json
+
+    from pushbot.cli import main
+    from pushbot.sessions.log import SessionLog
+
+    log = SessionLog(prior_session, {"kind": "priors"}, resume=True)
+    done, _ = log.pushes("prior")
+    pose = np.asarray(done[-1]["after_pose"], dtype=float)
+    heading = math.degrees(pose[2]) + 60.0
+    target = f"{pose[0] + 0.08:.3f},{pose[1] + 0.04:.3f},{heading:.1f}"
+    report_file = tmp_path / "trial.json"
+    assert main(["trial", "--config", "configs/sim.yaml", "--priors", str(prior_session),
+                 "--out", str(tmp_path / "trial"), "--target", target,
+                 "--json", str(report_file)]) == 0  # fmt: skip
+    report = json.loads(report_file.read_text())
+    assert report["planner"] == "lookahead" and report["target_heading_deg"] == pytest.approx(
+        heading, abs=0.1)
+    assert report["success"] and report["pushes"] <= 20
+    assert report["final_error_m"] < 0.03 and report["final_heading_error_deg"] < 10.0
+    assert report["heading_threshold_deg"] == 10.0 and report["threshold_m"] == 0.03
+
+
+def test_evaluate_planning_scores_pose_targets_and_their_headings(tmp_path):
+    import json
+
+    from pushbot.cli import main
+
+    out = tmp_path / "pose.json"
+    assert main(["evaluate", "planning", "--task", "pose", "--objects", "rect_10x8",
+                 "--configs", "1", "--targets", "1", "--model", "physics",
+                 "--json", str(out)]) == 0  # fmt: skip
+    report = json.loads(out.read_text())
+    assert report["protocol"]["task"] == "pose" and report["protocol"]["max_steps"] == 20
+    assert report["protocol"]["heading_threshold_deg"] == 10.0
+    assert set(report["planners"]) == {"lookahead", "proposed"}
+    (row,) = report["rows"]
+    for entry in row["results"].values():
+        assert entry["final_heading_error_deg"] is not None
+        assert entry["success"] == (entry["final_distance_m"] < 0.03
+                                    and entry["final_heading_error_deg"] < 10.0)  # fmt: skip
