@@ -25,8 +25,6 @@ from sim_backend.shapes import Shape, get_shape, load_polygon_file, select_shape
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM_CONFIG = ROOT / "configs" / "sim.yaml"
-#: Pushes allowed for a pose target (a position target keeps the paper's 14).
-POSE_MAX_STEPS = 20
 #: The demo's table: wider than configs/sim.yaml's so that a target 30 cm from wherever the
 #: priors leave the object fits inside it (5 cm in from its edges), within the arm's reach.
 WORKSPACE = ([0.12, -0.30, 0.0], [0.60, 0.30, 0.30])
@@ -244,6 +242,8 @@ def run_demo(request: DemoRequest) -> dict[str, Any]:
         observers: list[Observer] = []
         progress = None
         if request.headless:
+            from pushbot.planning.planner import POSE_MAX_STEPS
+
             pose = bool(request.target) and request.target.count(",") == 2
             progress = ProgressObserver(12 + (POSE_MAX_STEPS if pose else 14), "demo pushes")
             observers.append(progress)
@@ -251,8 +251,6 @@ def run_demo(request: DemoRequest) -> dict[str, Any]:
             observers.append(MessagePrinter())
         operator = Operator(rig, out, observers, seed=request.seed, recording=recording)
         operator.planner = "auto"  # lookahead for a pose target, the paper's for a position
-        if request.target and request.target.count(",") == 2:  # a pose: more pushes to turn it
-            operator.config = replace(operator.config, max_steps=POSE_MAX_STEPS)
         if server is not None:
             from pushbot.ui.app import WebUI
 

@@ -289,7 +289,9 @@ def _planning(args: argparse.Namespace) -> int:
     from sim_backend.shapes import shapes_with_polygons
 
     if args.max_steps is None:
-        args.max_steps = 14 if args.task == "position" else 20
+        from pushbot.planning.planner import DEFAULT_CONFIG, POSE_MAX_STEPS
+
+        args.max_steps = DEFAULT_CONFIG.max_steps if args.task == "position" else POSE_MAX_STEPS
     if args.planners is None:
         args.planners = ("proposed,baseline,oracle" if args.task == "position"
                          else "lookahead,proposed")  # fmt: skip

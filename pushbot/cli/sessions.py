@@ -174,7 +174,10 @@ def _trial(args: argparse.Namespace) -> int:
             "simulator's true outcomes)"
         )
     if args.max_steps is None:
-        args.max_steps = 20 if args.target and args.target.count(",") == 2 else 14
+        from pushbot.planning.planner import DEFAULT_CONFIG, POSE_MAX_STEPS
+
+        pose = bool(args.target) and args.target.count(",") == 2
+        args.max_steps = POSE_MAX_STEPS if pose else DEFAULT_CONFIG.max_steps
     if not 1 <= args.max_steps <= 100 or not 0.005 <= args.threshold <= 0.2:
         raise InvalidInputError("needs 1 <= --max-steps <= 100 and 0.005 <= --threshold <= 0.2")
     if not 0.5 <= args.heading_threshold <= 180:

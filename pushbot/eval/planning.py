@@ -105,8 +105,8 @@ def _run(args: tuple[Protocol, tuple[int, int, int]]) -> dict[str, Any]:
         try:
             result = run_trial(
                 table, _PREDICTOR, target, np.random.default_rng(trial_seed + 1),
-                "proposed" if planner == "proposed_update" else planner, protocol.config,
-                update_priors=planner == "proposed_update", lookahead=protocol.lookahead,
+                planner.removesuffix("_update"), protocol.config,
+                update_priors=planner.endswith("_update"), lookahead=protocol.lookahead,
                 before_pushing=place_obstacle if protocol.task == "obstacles" else None,
             )  # fmt: skip
             heading_error = result.final_heading_error_rad

@@ -15,9 +15,10 @@ REFERENCE_NAMES = ("knn", "prior_mean", "physics")
 ALL_MODEL_NAMES = (*TRAINABLE_SUMMARIES, *REFERENCE_NAMES)
 
 #: The planners of a trial (pushbot.planning.trial: "lookahead" plans several pushes ahead), and
-#: the evaluation's extra variant: the proposed planner with its priors updated after every push.
+#: the evaluation's extra variants: the proposed and lookahead planners with their priors
+#: updated after every push.
 PLANNERS = ("proposed", "baseline", "oracle", "lookahead")
-PLANNER_NAMES = (*PLANNERS, "proposed_update")
+PLANNER_NAMES = (*PLANNERS, "proposed_update", "lookahead_update")
 #: What a rig's trial may be asked for: "auto" is lookahead for a pose target or with other
 #: objects on the table, else proposed (the paper's, exactly as before pose targets).
 TRIAL_PLANNERS = ("auto", "proposed", "baseline", "lookahead")

@@ -37,6 +37,9 @@ class PlannerConfig:
 
 
 DEFAULT_CONFIG = PlannerConfig()
+#: Pushes allowed for a pose target by default (a position keeps the paper's 14): turning the
+#: object takes pushes of its own.
+POSE_MAX_STEPS = 20
 
 
 def rotation(theta: float) -> np.ndarray:

@@ -251,7 +251,8 @@ class Trial:
     of pushes (`pushbot.planning.lookahead`), for pose targets and other objects in the way.
     `update_priors` adds each executed push to the priors and refreshes the map (beyond the
     paper). `target` is a table position or pose, or a function of the object's pose once the
-    priors are done. Success: within `threshold_m`, and for a pose within
+    priors are done. "auto": "lookahead" (with `update_priors`) for a pose target or with other
+    objects on the table, else "proposed". Success: within `threshold_m`, and for a pose within
     `heading_threshold_deg`. A position target is planned for exactly as the paper does.
     """
 
@@ -296,6 +297,9 @@ class Trial:
         if kind == "auto":  # the paper's planner where it was made for: a position, a clear way
             around = bool(getattr(table, "obstacle_outlines", lambda: [])())
             self.kind = kind = "lookahead" if len(self.target) == 3 or around else "proposed"
+            # the lookahead refits its priors after every push (`lookahead_update` in the
+            # evaluation: 99% against 91% among other objects, docs/planning.md)
+            self.update_priors = update_priors = update_priors or kind == "lookahead"
         self.steps, self.moved, self.tipped, self.collided, self.refused = 0, 0.0, False, False, 0
         self.path: list[list[float]] = []
         self.last_costs = np.zeros(len(self.amap.angles))

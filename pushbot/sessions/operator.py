@@ -12,6 +12,7 @@ import math
 import threading
 import traceback
 from collections.abc import Callable
+from dataclasses import replace
 from enum import Enum
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from hardware.errors import InvalidInputError, PushbotError
-from pushbot.planning.planner import DEFAULT_CONFIG, PlannerConfig
+from pushbot.planning.planner import DEFAULT_CONFIG, POSE_MAX_STEPS, PlannerConfig
 from pushbot.planning.rig_table import RigTable
 from pushbot.planning.trial import Trial, check_target
 from pushbot.rig.build import camera_mount
@@ -207,7 +208,7 @@ class Operator:
                      f"{self.planner}")  # fmt: skip
             try:
                 log, trial = trial_session(self.table, predictor, priors, directory, target,
-                                           planner=self.planner, config=self.config,
+                                           planner=self.planner, config=self._config(),
                                            seed=self.seed + self.trials, observer=self.observer,
                                            should_continue=self._permission,
                                            retarget=lambda: self.target,
@@ -327,6 +328,13 @@ class Operator:
             self.observer.on_look(0, look(self.table))
 
         return self._submit(OperatorState.LOOKING, work)
+
+    def _config(self) -> PlannerConfig:
+        """The planner's settings for the current target: a pose gets `POSE_MAX_STEPS` pushes
+        at least."""
+        if self.target is not None and len(self.target) == 3:
+            return replace(self.config, max_steps=max(self.config.max_steps, POSE_MAX_STEPS))
+        return self.config
 
     def set_target(self, target: np.ndarray | tuple[float, ...]) -> bool:
         """A new target (table frame): (x, y), or (x, y, θ) with the object's heading (rad);
