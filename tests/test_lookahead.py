@@ -259,3 +259,17 @@ def test_evaluate_planning_scores_pose_targets_and_their_headings(tmp_path):
         assert entry["final_heading_error_deg"] is not None
         assert entry["success"] == (entry["final_distance_m"] < 0.03
                                     and entry["final_heading_error_deg"] < 10.0)  # fmt: skip
+
+
+def test_bench_planner_times_the_lookahead_in_each_case(capsys):
+    import json
+
+    from pushbot.cli import main
+
+    assert main(["bench", "planner", "--repeats", "40", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result["lookahead"]) == {"pose", "obstacle", "pose_and_obstacle"}
+    for timing in result["lookahead"].values():
+        assert 0 < timing["median_ms"] <= timing["p95_ms"] and timing["first_ms"] > 0
+        assert 1 <= timing["sequence_length"] <= 3
+    assert result["lookahead_target_ms"] == 100.0

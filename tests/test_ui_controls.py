@@ -127,7 +127,7 @@ def test_a_view_only_page_changes_no_setting_and_the_operators_page_does(served)
                (panel.model, "model", "physics", "change the model"),
                (panel.planner, "planner", "baseline", "change the planner")]  # fmt: skip
     before = {name: getattr(op, name) for _, name, _, _ in changes}
-    assert before == {"pushes": 3, "model": "shipped", "planner": "proposed"}
+    assert before == {"pushes": 3, "model": "shipped", "planner": "auto"}
     for handle, name, value, what in changes:
         served.viewer.set(handle, value)
         served.wait_log(f"refused to {what}: {REFUSED}")
