@@ -101,7 +101,9 @@ class Lookahead:
         self.amap, self.config, self.detour = amap, config, detour
         self.obstacles = None if obstacles is None or obstacles.empty else obstacles
         self.workspace = None if workspace is None else np.asarray(workspace, float)
-        points = amap.contacts[np.unique(amap.contacts.round(6), axis=0, return_index=True)[1]]
+        # the contour points once each, in their order round the outline
+        points = amap.contacts[np.sort(np.unique(amap.contacts.round(6), axis=0,
+                                                 return_index=True)[1])]  # fmt: skip
         step = max(1, len(points) // OUTLINE_POINTS)
         self.outline = points[::step]  # (K, 2) object frame, about the centroid
         self.radius = float(np.linalg.norm(points, axis=1).max())
