@@ -19,6 +19,7 @@ import numpy as np
 from pushbot.model.affordance import PUSH_LENGTH_M, make_actions
 from pushbot.planning.clearance import ClearanceMap
 from pushbot.planning.detour import DetourMap
+from pushbot.planning.obstacles import STANDOFF_M
 from pushbot.planning.planner import AffordanceMap
 from sim_backend.planar import wrap_angle  # elementwise on arrays too
 
@@ -61,7 +62,7 @@ class LookaheadConfig:
     #: The top fraction of the map's actions whose mean effect is "one good push".
     scale_quantile: float = 0.75
     #: The tip comes down this far behind the pusher's start (m; the rig's standoff).
-    standoff_m: float = 0.01
+    standoff_m: float = STANDOFF_M
     tip_radius_m: float = 0.005
 
 
@@ -101,9 +102,7 @@ class Lookahead:
         self.amap, self.config, self.detour = amap, config, detour
         self.obstacles = None if obstacles is None or obstacles.empty else obstacles
         self.workspace = None if workspace is None else np.asarray(workspace, float)
-        # the contour points once each, in their order round the outline
-        points = amap.contacts[np.sort(np.unique(amap.contacts.round(6), axis=0,
-                                                 return_index=True)[1])]  # fmt: skip
+        points = amap.outline()
         step = max(1, len(points) // OUTLINE_POINTS)
         self.outline = points[::step]  # (K, 2) object frame, about the centroid
         self.radius = float(np.linalg.norm(points, axis=1).max())
@@ -219,28 +218,15 @@ class Lookahead:
         spent = np.zeros(1)
         first = np.full(1, -1)
         history = np.zeros((1, 0), int)
-        best: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+        best: tuple[float, np.ndarray] | None = None  # its score and action indices
         first_scores = np.full(count, np.inf)
-        trace_poses: list[np.ndarray] = []
-        trace_var: list[np.ndarray] = []
         final_seen = False  # a sequence reached the horizon or the target
         for depth in range(config.horizon):
             n = len(poses)
             choices = np.arange(count) if depth == 0 else self.later
             parent = np.repeat(np.arange(n), len(choices))
             action = np.tile(choices, n)
-            theta = poses[parent, 2]
-            c, s = np.cos(theta), np.sin(theta)
-            m, sd = self.mean[action], self.std[action]
-            dx = c * m[:, 0] - s * m[:, 1]
-            dy = s * m[:, 0] + c * m[:, 1]
-            after = np.c_[poses[parent, 0] + dx, poses[parent, 1] + dy, theta + m[:, 2]]
-            # the std turned into table axes, and the heading's spread carried by the push
-            lever = (dx**2 + dy**2) * var[parent, 2]
-            v = var[parent]
-            new_var = np.c_[v[:, 0] + (c * sd[:, 0]) ** 2 + (s * sd[:, 1]) ** 2 + lever / 2,
-                            v[:, 1] + (s * sd[:, 0]) ** 2 + (c * sd[:, 1]) ** 2 + lever / 2,
-                            v[:, 2] + sd[:, 2] ** 2]  # fmt: skip
+            after, new_var = self._step(poses[parent], var[parent], action)
             spread = np.sqrt(new_var[:, 0] + new_var[:, 1]) + self.radius * np.sqrt(new_var[:, 2])
             ok, penalty = self._feasible(poses[parent], after, action, spread)
             starts = action if depth == 0 else first[parent]
@@ -267,8 +253,7 @@ class Lookahead:
             if len(finals):
                 k = int(finals[np.argmin(score[finals])])
                 if best is None or score[k] < best[0] or not final_seen:
-                    best = (float(score[k]), hist[k], after[idx][k], new_var[idx][k])
-                    trace_poses, trace_var = self._replay(pose, hist[k])
+                    best = (float(score[k]), hist[k])
                 final_seen = final_seen or not fallback
             keep = idx[np.argsort(score)[: config.beam]]
             order = np.argsort(score)[: config.beam]
@@ -278,22 +263,32 @@ class Lookahead:
             history = hist[order]
         if best is None:
             return None, first_scores
-        return PushSequence([int(i) for i in best[1]], np.array(trace_poses), np.sqrt(trace_var),
-                        best[0]), first_scores  # fmt: skip
+        poses, variances = self._replay(pose, best[1])
+        return PushSequence([int(i) for i in best[1]], np.array(poses), np.sqrt(variances),
+                            best[0]), first_scores  # fmt: skip
+
+    def _step(self, poses: np.ndarray, var: np.ndarray, actions: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """(N, 3) poses and variances after map actions `actions` (N,) from `poses` with `var`:
+        the predicted outcome turned into table axes, its variance likewise, and the heading's
+        spread carried along by the push."""
+        c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+        m, sd = self.mean[actions], self.std[actions]
+        dx = c * m[:, 0] - s * m[:, 1]
+        dy = s * m[:, 0] + c * m[:, 1]
+        after = np.c_[poses[:, 0] + dx, poses[:, 1] + dy, poses[:, 2] + m[:, 2]]
+        lever = (dx**2 + dy**2) * var[:, 2]
+        new_var = np.c_[var[:, 0] + (c * sd[:, 0]) ** 2 + (s * sd[:, 1]) ** 2 + lever / 2,
+                        var[:, 1] + (s * sd[:, 0]) ** 2 + (c * sd[:, 1]) ** 2 + lever / 2,
+                        var[:, 2] + sd[:, 2] ** 2]  # fmt: skip
+        return after, new_var
 
     def _replay(self, pose: np.ndarray, indices: np.ndarray) -> tuple[list, list]:
         """The predicted poses and variances along a sequence of map actions."""
         poses, variances = [], []
-        current = np.asarray(pose, float).copy()
-        var = np.zeros(3)
+        current, var = np.asarray(pose, float)[None], np.zeros((1, 3))
         for i in indices:
-            c, s = np.cos(current[2]), np.sin(current[2])
-            m, sd = self.mean[i], self.std[i]
-            dx, dy = c * m[0] - s * m[1], s * m[0] + c * m[1]
-            lever = (dx**2 + dy**2) * var[2]
-            var = var + np.array([(c * sd[0]) ** 2 + (s * sd[1]) ** 2 + lever / 2,
-                                  (s * sd[0]) ** 2 + (c * sd[1]) ** 2 + lever / 2, sd[2] ** 2])
-            current = np.array([current[0] + dx, current[1] + dy, current[2] + m[2]])
-            poses.append(current.copy())
-            variances.append(var.copy())
+            current, var = self._step(current, var, np.array([i]))
+            poses.append(current[0])
+            variances.append(var[0])
         return poses, variances

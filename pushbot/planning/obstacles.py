@@ -13,6 +13,11 @@ from shapely.ops import unary_union
 
 from pushbot_base.topdown import pixel_to_world
 
+#: How much further from the object than the dataset's pusher path the tip descends (m).
+STANDOFF_M = 0.01
+#: A push is refused when the pusher tip, or the pushed object carried the push's length along
+#: it, would come this close to another object (m).
+OBSTACLE_MARGIN_M = 0.01
 #: Within the margin already, a push may bring the object this much closer (m; rounding).
 CLOSER_M = 0.0005
 #: Turns of the hull sampled between -turn and +turn.

@@ -67,6 +67,12 @@ class AffordanceMap:
     ends: np.ndarray
     theta: float = 0.0  # the object's θ when the map was made
 
+    def outline(self) -> np.ndarray:
+        """(K, 2) the contour points the actions sit on, each once, in their order round the
+        outline (relative to the centroid, the object's axes as `contacts`)."""
+        _, first = np.unique(self.contacts.round(9), axis=0, return_index=True)
+        return self.contacts[np.sort(first)]
+
     @property
     def mean_translation(self) -> float:
         return float(np.linalg.norm(self.mean[:, :2], axis=1).mean())

@@ -14,6 +14,7 @@ from hardware.safety import SafePusher
 from hardware.types import PushCommand, ToolPose
 from pushbot.errors import PathBlockedError
 from pushbot.model.affordance import make_actions
+from pushbot.planning.obstacles import OBSTACLE_MARGIN_M, STANDOFF_M
 from pushbot.planning.trial import View
 from pushbot.rig.heights import PushHeights, push_heights
 
@@ -23,11 +24,6 @@ SEARCH_STEP_M = 0.06
 REACH_MARGIN_M = 0.03
 #: How far from its last position a tracked object is looked for before it counts as lost.
 SEARCH_RADIUS_M = 0.15
-#: How much further from the object than the dataset's pusher path the tip descends (m).
-STANDOFF_M = 0.01
-#: A push is refused when the pusher tip, or the pushed object carried the push's length along
-#: it, would come this close to another object (m).
-OBSTACLE_MARGIN_M = 0.01
 #: Between looks the tracked object is the one within this distance of its last position (m;
 #: `SEARCH_RADIUS_M` when it is the only object in view).
 TRACK_TOLERANCE_M = 0.05

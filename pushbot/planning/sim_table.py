@@ -12,6 +12,7 @@ from shapely.geometry import LineString, Polygon
 from shapely.ops import unary_union
 
 from pushbot.model.representation import centroid_displacement
+from pushbot.planning.obstacles import OBSTACLE_MARGIN_M, STANDOFF_M
 from pushbot.planning.planner import AffordanceMap, rotation
 from pushbot.planning.trial import PUSH_LENGTH_M, View
 from pushbot_base.topdown import MASK_SIZE, METRES_PER_PIXEL
@@ -20,11 +21,6 @@ from sim_backend.geometry import rasterize_polygon, transform_points
 from sim_backend.physics import PushWorld
 from sim_backend.planar import DATASET_SETTINGS, SimSettings
 from sim_backend.properties import ObjectProperties
-
-#: The pusher comes down this far behind its start, as on the rig (`rig_table.STANDOFF_M`).
-STANDOFF_M = 0.01
-#: Pushes coming this close to another object are refused (m), as on the rig.
-OBSTACLE_MARGIN_M = 0.01
 
 
 class SimTable:

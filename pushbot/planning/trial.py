@@ -19,7 +19,7 @@ import numpy as np
 from calibration.outline import mask_contour
 from hardware.errors import InvalidInputError
 from pushbot.errors import PathBlockedError, UnreachableTargetError
-from pushbot.model.affordance import REPRESENTATIVE_ANGLES_DEG, make_actions
+from pushbot.model.affordance import make_actions
 from pushbot.model.catalogue import PLANNERS
 from pushbot.model.predictors import Predictor
 from pushbot.planning.clearance import ClearanceMap
@@ -328,18 +328,15 @@ class Trial:
         where the object would not fit inside the table's workspace there (at that heading,
         or at any for a position), or would lie on another object."""
         target = check_target(target)
-        refuse_unreachable(target, self._outline_about_centroid(),
+        refuse_unreachable(target, self.amap.outline(),
                            getattr(self.table, "workspace", None),
                            getattr(self.table, "obstacle_outlines", lambda: [])())  # fmt: skip
         self.target = target
 
-    def _outline_about_centroid(self) -> np.ndarray:
-        return self.amap.contacts[:: len(REPRESENTATIVE_ANGLES_DEG)]
-
     def outline_at(self, pose: np.ndarray) -> np.ndarray:
         """(K, 2) the object's outline (the map's contour points, in order) placed at table pose
         `pose` (x, y, θ of its centroid): a target's or a predicted pose's footprint."""
-        ring = self._outline_about_centroid()
+        ring = self.amap.outline()
         return np.asarray(pose[:2], float) + ring @ rotation(float(pose[2])).T
 
     @property
@@ -376,7 +373,6 @@ class Trial:
             index = self._plan_ahead()
         else:
             index = self._plan_greedy()
-        contact, normal, angle = self.amap.world(index, self.pose)
         contact, normal, angle = self.amap.world(index, self.pose)
         actions = make_actions(contact[None], normal[None], np.array([angle]), PUSH_LENGTH_M)
         R = rotation(float(self.pose[2]))
@@ -431,6 +427,9 @@ class Trial:
         blocked = getattr(self.table, "blocked", None) if outlines else None
         exclude = np.zeros(len(self.amap.angles), bool)
         checked = np.zeros(len(self.amap.angles), bool)
+        if blocked is not None:
+            starts, ends = self.amap.world_paths(self.pose)
+            turns = self._turns()
         for _ in range(MAX_REPLANS):
             sequence, scores = search.plan(self.pose, self.target, exclude)
             if sequence is None:
@@ -444,8 +443,7 @@ class Trial:
             # the exact check, on the best first pushes at once (one shapely test each)
             order = np.argsort(scores)
             batch = order[np.isfinite(scores[order]) & ~checked[order]][:REPLAN_BATCH]
-            starts, ends = self.amap.world_paths(self.pose)
-            hits = blocked(starts[batch], ends[batch], self._turns()[batch])
+            hits = blocked(starts[batch], ends[batch], turns[batch])
             checked[batch] = True
             exclude[batch[hits]] = True
             if not exclude[first]:
