@@ -273,3 +273,21 @@ def test_bench_planner_times_the_lookahead_in_each_case(capsys):
         assert 0 < timing["median_ms"] <= timing["p95_ms"] and timing["first_ms"] > 0
         assert 1 <= timing["sequence_length"] <= 3
     assert result["lookahead_target_ms"] == 100.0
+
+
+def test_an_object_too_big_for_an_obstacle_before_its_target_is_left_out_and_counted(tmp_path):
+    """rect_20x17 reaches 13 cm from its centroid: 30 cm from its target no other object fits
+    between; the trial is reported as such, not scored as an obstacle trial."""
+    import json
+
+    from pushbot.cli import main
+
+    out = tmp_path / "obstacles.json"
+    assert main(["evaluate", "planning", "--task", "obstacles", "--objects", "rect_20x17",
+                 "--configs", "1", "--targets", "1", "--planners", "lookahead",
+                 "--model", "physics", "--json", str(out)]) == 0  # fmt: skip
+    report = json.loads(out.read_text())
+    assert report["protocol"]["trials_without_room_for_an_obstacle"] == 1
+    assert report["planners"]["lookahead"]["trials"] == 0
+    (row,) = report["rows"]
+    assert row["no_room"] and row["obstacle"] is None

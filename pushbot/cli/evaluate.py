@@ -338,6 +338,9 @@ def _planning(args: argparse.Namespace) -> int:
         args.plot.parent.mkdir(parents=True, exist_ok=True)
         movement_plot(report, args.plot)
     print(markdown_table(report), end="")
+    if report["protocol"]["trials_without_room_for_an_obstacle"]:
+        print(f"{report['protocol']['trials_without_room_for_an_obstacle']} trials left out: "
+              "the object too big for another object to fit between it and its target")
     return 0
 
 

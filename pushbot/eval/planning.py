@@ -98,9 +98,12 @@ def _run(args: tuple[Protocol, tuple[int, int, int]]) -> dict[str, Any]:
 
         def place_obstacle(trial: Any, table: SimTable = table) -> None:
             pose = table.world.pose()
-            others = [obstacle_outline(shape.vertices, pose, trial.target, trial_seed)]
-            table.set_others(others)
-            row["obstacle"] = others[0].tolist()
+            other = obstacle_outline(shape.vertices, pose, trial.target, trial_seed)
+            row["obstacle"] = None if other is None else other.tolist()
+            if other is None:  # an object too big for one between it and its target
+                row["no_room"] = True
+            else:
+                table.set_others([other])
 
         try:
             result = run_trial(
@@ -139,11 +142,12 @@ def _run(args: tuple[Protocol, tuple[int, int, int]]) -> dict[str, Any]:
 
 def obstacle_outline(
     vertices: np.ndarray, pose: np.ndarray, target: np.ndarray, seed: int
-) -> np.ndarray:
+) -> np.ndarray | None:
     """Another object's footprint (table frame) half-way along the straight path from the
     object at `pose` (object frame, table frame) to `target`: a library shape drawn by `seed`
     at a random yaw, scaled down until it is `OBSTACLE_GAP_M` from the object and from the
-    disc the object covers at the target whatever its heading."""
+    disc the object covers at the target whatever its heading; None where not even a sliver
+    fits (an object over about 13 cm from its centroid, 30 cm from its target)."""
     from shapely.geometry import Point, Polygon
 
     from sim_backend.geometry import transform_points
@@ -163,7 +167,7 @@ def obstacle_outline(
         footprint = Polygon(outline)
         if min(footprint.distance(body), footprint.distance(at_target)) >= OBSTACLE_GAP_M:
             return outline
-    raise InvalidInputError("no obstacle fits between the object and its target")
+    return None
 
 
 def evaluate_planning(
@@ -217,6 +221,10 @@ def _stats(entries: Sequence[dict[str, Any]], max_steps: int) -> dict[str, Any]:
 def aggregate(rows: Sequence[dict[str, Any]], protocol: Protocol) -> dict[str, Any]:
     max_steps = protocol.config.max_steps
     planners: dict[str, Any] = {}
+    # a trial with no room for an obstacle is no obstacle trial: left out, and counted
+    every = list(rows)
+    no_room = sum(bool(r.get("no_room")) for r in every)
+    rows = [r for r in every if not r.get("no_room")]
     for name in protocol.planners:
         entries = [r["results"][name] for r in rows]
         per_object = {
@@ -243,10 +251,11 @@ def aggregate(rows: Sequence[dict[str, Any]], protocol: Protocol) -> dict[str, A
             "seed": protocol.seed,
             "model": protocol.model,
             "trials": len(rows),
+            "trials_without_room_for_an_obstacle": no_room,
             "pushes_count_failures_as": max_steps,
         },
         # every trial, for looking at the failures: object, configuration, target, per planner
-        "rows": list(rows),
+        "rows": every,
     }
 
 
@@ -262,7 +271,7 @@ def markdown_table(report: dict[str, Any]) -> str:
             s = (
                 report["planners"][name]
                 if obj == "all"
-                else report["planners"][name]["per_object"][obj]
+                else report["planners"][name]["per_object"].get(obj, {"trials": 0})
             )
             if s["trials"] == 0:
                 cells += ["-", "-"]
